@@ -1,0 +1,105 @@
+"""The package is a real ament_python package: colcon installs every executable where
+`ros2 run walker_ros <exe>` looks, and each one starts and stops cleanly."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from walker_ros.executables import EXECUTABLES
+
+ROOT = Path(__file__).resolve().parents[1]
+COLCON = Path(sys.executable).with_name("colcon")
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory):
+    work = tmp_path_factory.mktemp("colcon")
+    src = work / "src" / "walker_ros"
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".venv", ".git", "build", "install", "log", "*.egg-info", "__pycache__"
+        ),
+    )
+    result = subprocess.run(
+        [
+            str(COLCON),
+            "--log-base",
+            str(work / "log"),
+            "build",
+            "--base-paths",
+            str(work / "src"),
+            "--build-base",
+            str(work / "build"),
+            "--install-base",
+            str(work / "install"),
+        ],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    return work / "install"
+
+
+def ros_env(install: Path) -> dict:
+    site = next((install / "walker_ros" / "lib").glob("python3*/site-packages"))
+    env = dict(os.environ)
+    env["AMENT_PREFIX_PATH"] = str(install / "walker_ros")
+    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
+    env["ROS_DOMAIN_ID"] = "97"
+    return env
+
+
+def test_colcon_installs_the_ament_layout(colcon_install):
+    prefix = colcon_install / "walker_ros"
+    assert (prefix / "share/ament_index/resource_index/packages/walker_ros").is_file()
+    assert (prefix / "share/walker_ros/package.xml").is_file()
+    assert list((prefix / "share/walker_ros/msg_docs").glob("*.md"))
+    for exe in EXECUTABLES:
+        assert os.access(prefix / "lib/walker_ros" / exe, os.X_OK), exe
+
+
+def test_ros2_run_finds_every_executable(colcon_install):
+    code = (
+        "from ament_index_python import get_package_prefix; import os, sys;"
+        "p = get_package_prefix('walker_ros');"
+        "exes = [os.path.join(p, 'lib', 'walker_ros', e) for e in sys.argv[1:]];"
+        "print(all(os.access(e, os.X_OK) for e in exes))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, *EXECUTABLES],
+        env=ros_env(colcon_install),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stdout.strip() == "True"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_installed_executables_start_and_stop_on_signals(colcon_install, sig):
+    env = ros_env(colcon_install)
+    lib = colcon_install / "walker_ros/lib/walker_ros"
+    procs = {
+        exe: subprocess.Popen(
+            [str(lib / exe)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+        for exe in EXECUTABLES
+    }
+    time.sleep(6)
+    for proc in procs.values():
+        assert proc.poll() is None, proc.stdout.read()
+        proc.send_signal(sig)
+    for exe, proc in procs.items():
+        out, _ = proc.communicate(timeout=15)
+        assert proc.returncode == 0, f"{exe}: {out}"
+        assert "Traceback" not in out, out

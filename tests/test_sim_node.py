@@ -1,0 +1,205 @@
+"""The sim node in-process: it equals a plain Gymnasium env and survives bad input."""
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from walker_ros import contract
+from walker_ros.nodes.policy import PolicyNode, random_act
+from walker_ros.nodes.sim import SimNode
+from walker_ros.walker_env import make_env
+
+
+class Listener(Node):
+    """Collects rewards, episode summaries and the clock."""
+
+    def __init__(self, **kwargs):
+        super().__init__("listener", **kwargs)
+        self.rewards, self.episodes, self.clock = [], [], []
+        qos = contract.STEP_QOS
+        self.create_subscription(
+            Float64, contract.REWARD, lambda m: self.rewards.append(m.data), qos
+        )
+        self.create_subscription(
+            DiagnosticArray,
+            contract.EPISODE,
+            lambda m: self.episodes.append(contract.episode_summary(m)),
+            qos,
+        )
+        self.create_subscription(
+            Clock, contract.CLOCK, lambda m: self.clock.append(contract.stamp_ns(m.clock)), qos
+        )
+
+
+def scripted(actions, seen):
+    """A policy that records each observation (with its stamp) and plays `actions` in order."""
+
+    def make_act(node):
+        it = iter(actions)
+
+        def act(obs):
+            seen.append(obs)
+            return next(it, np.zeros(4))
+
+        return act
+
+    return make_act
+
+
+def lockstep(**params):
+    return [Parameter("mode", value="lockstep")] + [
+        Parameter(k, value=v) for k, v in params.items()
+    ]
+
+
+def gym_rollout(seed, actions, episodes):
+    """Observations, rewards and episode ends of a plain env: reset(seed) once, then continue."""
+    env = make_env()
+    obs, _ = env.reset(seed=seed)
+    observations, rewards, ends = [obs], [], []
+    it = iter(actions)
+    while len(ends) < episodes:
+        obs, reward, terminated, truncated, _ = env.step(next(it))
+        observations.append(obs)
+        rewards.append(float(reward))
+        if terminated or truncated:
+            ends.append(len(rewards))
+            obs, _ = env.reset()
+            observations.append(obs)
+    return observations, rewards, ends
+
+
+def test_sim_publishes_what_gymnasium_computes_across_resets(ros):
+    actions = list(np.random.default_rng(3).uniform(-1, 1, (20_000, 4)).astype(np.float32))
+    # The sim receives efforts in N*m: send exactly what maps back to these actions.
+    actions = [
+        np.asarray(contract.effort_to_action(contract.action_to_effort(a))[0]) for a in actions
+    ]
+    expected_obs, expected_rewards, ends = gym_rollout(11, actions, episodes=3)
+
+    seen = []
+    listener = ros.add(Listener)
+    ros.add(PolicyNode, "driver", scripted(actions, seen))
+    sim = ros.add(SimNode, parameter_overrides=lockstep(seed=11))
+    assert ros.spin_until(lambda: len(listener.episodes) >= 3, timeout=60)
+    ros.spin_for(0.2)
+
+    n = len(expected_obs)
+    assert len(seen) >= n
+    np.testing.assert_allclose(np.array(seen[:n]), np.array(expected_obs), atol=1e-5, rtol=0)
+    np.testing.assert_allclose(listener.rewards[: len(expected_rewards)], expected_rewards)
+    assert [e.steps for e in listener.episodes[:3]] == np.diff([0, *ends]).tolist()
+    assert [e.index for e in listener.episodes[:3]] == [0, 1, 2]
+    assert all(e.seed == 11 for e in listener.episodes)
+    assert sim.rejected_commands == 0
+
+
+def test_clock_and_stamps_never_go_back_across_resets(ros):
+    listener = ros.add(Listener)
+    ros.add(PolicyNode, "random_policy", random_act)
+    ros.add(SimNode, parameter_overrides=lockstep(seed=2))
+    assert ros.spin_until(lambda: len(listener.episodes) >= 2, timeout=60)
+    steps = np.diff(listener.clock)
+    assert np.all(steps == 20_000_000)  # +0.02 s per physics step, resets included
+
+
+def test_bad_commands_are_rejected_without_a_step(ros):
+    sim = ros.add(SimNode, parameter_overrides=lockstep())
+    talker = ros.add(Node, "talker")
+    pub = talker.create_publisher(Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    before = sim.physics_steps
+    for bad in ([], [1.0, 2.0], [float("nan")] * 4, [0.0, float("inf"), 0.0, 0.0], [0.0] * 5):
+        pub.publish(Float64MultiArray(data=bad))
+    assert ros.spin_until(lambda: sim.rejected_commands == 5)
+    assert sim.physics_steps == before
+    pub.publish(Float64MultiArray(data=[500.0, 0.0, 0.0, -80.0]))
+    assert ros.spin_until(lambda: sim.physics_steps == before + 1)
+    assert sim.clipped_commands == 1
+
+
+def test_reset_service_and_seed_change_apply_at_next_reset(ros):
+    sim = ros.add(SimNode, parameter_overrides=lockstep(seed=5))
+    listener = ros.add(Listener)
+    client = listener.create_client(Trigger, contract.RESET)
+    assert client.wait_for_service(timeout_sec=5)
+    first = sim.last_messages.scan.ranges
+    sim.set_parameters([Parameter("seed", value=5)])
+    future = client.call_async(Trigger.Request())
+    assert ros.spin_until(future.done)
+    assert future.result().success
+    assert sim.episode_index == 1
+    sim.set_parameters([Parameter("seed", value=6)])
+    sim.reset_episode()
+    other = sim.last_messages.scan.ranges
+    sim.set_parameters([Parameter("seed", value=5)])
+    sim.reset_episode()
+    assert sim.last_messages.scan.ranges == first  # the same seed gives the same terrain
+    assert other != first
+    assert ros.spin_until(lambda: len(listener.episodes) >= 3)
+    assert {e.outcome for e in listener.episodes} == {"reset"}
+
+
+def test_ten_thousand_resets_in_a_row(ros):
+    sim = ros.add(SimNode, parameter_overrides=lockstep())
+    for _ in range(10_000):
+        sim.reset_episode()
+    assert sim.episode_index == 10_000
+    assert np.isfinite(contract.to_observation(sim.last_messages)).all()
+
+
+def test_without_auto_reset_the_sim_waits_for_reset(ros):
+    sim = ros.add(SimNode, parameter_overrides=lockstep(auto_reset=False))
+    listener = ros.add(Listener)
+    ros.add(PolicyNode, "random_policy", random_act)
+    assert ros.spin_until(lambda: len(listener.episodes) == 1, timeout=30)
+    steps = sim.physics_steps
+    ros.spin_for(0.3)
+    assert sim.physics_steps == steps and sim.episode_over
+
+
+@pytest.mark.parametrize("policy_first", [True, False])
+def test_policy_started_before_or_after_the_sim_gets_going(ros, policy_first):
+    listener = ros.add(Listener)
+    if policy_first:
+        ros.add(PolicyNode, "random_policy", random_act)
+        ros.spin_for(0.5)
+        ros.add(SimNode, parameter_overrides=lockstep(resend_period=0.2))
+    else:
+        ros.add(SimNode, parameter_overrides=lockstep(resend_period=0.2))
+        ros.spin_for(1.0)
+        ros.add(PolicyNode, "random_policy", random_act)
+    assert ros.spin_until(lambda: len(listener.rewards) > 100, timeout=20)
+
+
+def test_realtime_holds_commands_then_times_out(ros):
+    sim = ros.add(
+        SimNode,
+        parameter_overrides=[
+            Parameter("real_time_factor", value=5.0),
+            Parameter("command_timeout", value=0.2),
+        ],
+    )
+    listener = ros.add(Listener)
+    assert ros.spin_until(lambda: len(listener.rewards) > 20)  # steps with no commands at all
+    talker = ros.add(Node, "talker")
+    pub = talker.create_publisher(Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    pub.publish(Float64MultiArray(data=[80.0, 0.0, 0.0, 0.0]))
+    assert ros.spin_until(lambda: sim.last_action[0] == 1.0)
+    ros.spin_for(0.1)
+    assert sim.last_messages.joint_states.effort[0] != 0.0
+    ros.spin_for(0.4)  # past command_timeout: the motors get zero effort
+    assert abs(sim.last_messages.joint_states.effort[0]) < 1e-9
+
+
+def test_bad_mode_is_a_startup_error(ros):
+    from walker_ros.nodes.spin import StartupError
+
+    with pytest.raises(StartupError, match="mode"):
+        ros.add(SimNode, parameter_overrides=[Parameter("mode", value="fast")])

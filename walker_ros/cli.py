@@ -1,0 +1,41 @@
+"""`walker-ros <verb>`: every `ros2 run walker_ros <exe>` executable, plus the tools."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from walker_ros.executables import EXECUTABLES
+
+# Tool verbs: module with add_arguments(parser) and main(args) -> exit code.
+TOOLS = {"demo": "walker_ros.demo"}
+
+
+def _load(target: str):
+    module, function = target.split(":")
+    return getattr(importlib.import_module(module), function)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in EXECUTABLES:
+        # Node executables parse their own (ROS) arguments, exactly as under `ros2 run`.
+        return _load(EXECUTABLES[argv[0]])([f"walker-ros {argv[0]}", *argv[1:]])
+    parser = argparse.ArgumentParser(
+        prog="walker-ros", description="BipedalWalker as a ROS 2 robot: nodes and tools."
+    )
+    verbs = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
+    for name in EXECUTABLES:
+        verbs.add_parser(name, help=f"run the {name} node ([--ros-args ...] pass through)")
+    tools = {}
+    for name, module in TOOLS.items():
+        tools[name] = importlib.import_module(module)
+        doc = (tools[name].__doc__ or "").strip().splitlines()[0]
+        tools[name].add_arguments(verbs.add_parser(name, help=doc, description=doc))
+    args = parser.parse_args(argv)
+    return tools[args.verb].main(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

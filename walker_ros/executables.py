@@ -1,0 +1,10 @@
+"""Every executable: `ros2 run walker_ros <name>`, `walker-ros <name>` and a console script.
+
+No imports here: setup.py reads this file before the package's dependencies exist.
+"""
+
+EXECUTABLES = {
+    "sim": "walker_ros.nodes.sim:main",
+    "random_policy": "walker_ros.nodes.policy:random_main",
+    "td3_policy": "walker_ros.nodes.policy:td3_main",
+}

@@ -1,0 +1,181 @@
+"""The `sim` node: Gymnasium's BipedalWalker as a ROS 2 robot (see msg_docs/ for the topics)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState, LaserScan, Range
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from walker_ros import contract
+from walker_ros.nodes.spin import StartupError, run
+from walker_ros.walker_env import DT, Step, WalkerSim
+
+MODES = ("realtime", "lockstep")
+
+
+class SimNode(Node):
+    """Steps the env at 50 Hz x real_time_factor (`realtime`) or once per command
+    (`lockstep`) and publishes what the robot senses after every physics step."""
+
+    def __init__(self, **kwargs):
+        super().__init__("sim", **kwargs)
+        self.mode = self.declare_parameter("mode", "realtime").value
+        self.real_time_factor = self.declare_parameter("real_time_factor", 1.0).value
+        self.declare_parameter("seed", 0)
+        self.declare_parameter("hardcore", False)
+        self.auto_reset = self.declare_parameter("auto_reset", True).value
+        self.command_timeout = self.declare_parameter("command_timeout", 0.5).value
+        self.resend_period = self.declare_parameter("resend_period", 1.0).value
+        if self.mode not in MODES:
+            raise StartupError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
+        if not self.real_time_factor > 0:
+            raise StartupError("parameter real_time_factor must be > 0")
+
+        qos = contract.STEP_QOS
+        self.joint_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos)
+        self.imu_pub = self.create_publisher(Imu, contract.IMU, qos)
+        self.twist_pub = self.create_publisher(TwistStamped, contract.TWIST, qos)
+        self.scan_pub = self.create_publisher(LaserScan, contract.SCAN, qos)
+        self.contact_pubs = [self.create_publisher(Range, n, qos) for n in contract.CONTACTS]
+        self.reward_pub = self.create_publisher(Float64, contract.REWARD, qos)
+        self.episode_pub = self.create_publisher(DiagnosticArray, contract.EPISODE, qos)
+        self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
+        self.create_subscription(
+            Float64MultiArray, contract.COMMANDS, self.on_command, contract.COMMAND_QOS
+        )
+        self.create_service(Trigger, contract.RESET, self.on_reset)
+
+        self.rejected_commands = 0
+        self.clipped_commands = 0
+        self.physics_steps = 0  # global: the clock, never reset
+        self.sim: WalkerSim | None = None
+        self.seed: int | None = None
+        self.episode_index = -1
+        self.reset_episode()
+
+        self.last_action = np.zeros(contract.ACT_DIM, dtype=np.float32)
+        self.last_command_time = -np.inf
+        if self.mode == "realtime":
+            self.create_timer(DT / self.real_time_factor, self.on_tick)
+        else:
+            self.create_timer(self.resend_period, self.on_resend_check)
+        self.get_logger().info(f"sim ready: mode={self.mode}, seed={self.seed}")
+
+    # Episodes
+
+    def reset_episode(self) -> None:
+        """New episode. A changed `seed` or `hardcore` parameter applies here."""
+        if self.episode_index >= 0 and not self.episode_over:
+            self.publish_episode("reset")
+        seed = self.get_parameter("seed").value
+        hardcore = self.get_parameter("hardcore").value
+        reseed = None
+        if self.sim is None or hardcore != self.sim.hardcore:
+            if self.sim is not None:
+                self.sim.close()
+            self.sim = WalkerSim(hardcore)
+            reseed = seed
+        if seed != self.seed:
+            reseed = seed
+        self.seed = seed
+        step = self.sim.reset(seed=reseed)
+        self.episode_index += 1
+        self.episode_steps = 0
+        self.episode_return = 0.0
+        self.episode_over = False
+        self.publish_step(step, with_reward=False)
+
+    def publish_episode(self, outcome: str) -> None:
+        summary = contract.EpisodeSummary(
+            self.episode_index, self.seed, self.episode_steps, self.episode_return, outcome
+        )
+        self.episode_pub.publish(contract.episode_message(summary, self.stamp))
+
+    def physics_step(self, action: np.ndarray) -> None:
+        if self.episode_over:
+            self.get_logger().warning(
+                "episode over and auto_reset is off: call the reset service",
+                throttle_duration_sec=5.0,
+            )
+            return
+        step = self.sim.step(action)
+        self.episode_steps += 1
+        self.episode_return += step.reward
+        self.publish_step(step, with_reward=True)
+        if step.done:
+            self.publish_episode(step.outcome)
+            self.episode_over = True
+            if self.auto_reset:
+                self.reset_episode()
+
+    def publish_step(self, step: Step, with_reward: bool) -> None:
+        self.physics_steps += 1
+        self.stamp = contract.stamp(self.physics_steps)
+        self.last_messages = contract.to_messages(step.state, self.stamp)
+        self.publish_sensors()
+        if with_reward:
+            self.reward_pub.publish(Float64(data=step.reward))
+        self.last_publish_time = time.monotonic()
+
+    def publish_sensors(self) -> None:
+        msgs = self.last_messages
+        self.clock_pub.publish(Clock(clock=self.stamp))
+        self.joint_pub.publish(msgs.joint_states)
+        self.imu_pub.publish(msgs.imu)
+        self.twist_pub.publish(msgs.twist)
+        self.scan_pub.publish(msgs.scan)
+        for pub, msg in zip(self.contact_pubs, msgs.contacts):
+            pub.publish(msg)
+
+    # Callbacks
+
+    def on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            action, clipped = contract.effort_to_action(msg.data)
+        except contract.CommandError as err:
+            self.rejected_commands += 1
+            self.get_logger().warning(
+                f"rejected command ({self.rejected_commands} so far): {err}",
+                throttle_duration_sec=5.0,
+            )
+            return
+        if clipped:
+            self.clipped_commands += 1
+            self.get_logger().warning(
+                f"clipped efforts to +-{contract.MAX_EFFORT} N*m "
+                f"({self.clipped_commands} commands so far)",
+                throttle_duration_sec=5.0,
+            )
+        if self.mode == "lockstep":
+            self.physics_step(action)
+        else:
+            self.last_action = action
+            self.last_command_time = time.monotonic()
+
+    def on_tick(self) -> None:
+        fresh = time.monotonic() - self.last_command_time <= self.command_timeout
+        self.physics_step(self.last_action if fresh else np.zeros_like(self.last_action))
+
+    def on_resend_check(self) -> None:
+        """Lockstep: a policy that missed the last observation (started late, or its command
+        was sent before discovery finished) gets it again, so nobody waits forever."""
+        if time.monotonic() - self.last_publish_time >= self.resend_period:
+            self.publish_sensors()
+            self.last_publish_time = time.monotonic()
+
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        self.reset_episode()
+        response.success = True
+        response.message = f"episode {self.episode_index} started"
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(SimNode, args)
