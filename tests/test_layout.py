@@ -6,6 +6,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -85,21 +86,61 @@ def test_ros2_run_finds_every_executable(colcon_install):
     assert out.stdout.strip() == "True"
 
 
+def test_installed_code_is_the_one_that_runs(colcon_install):
+    """Not the editable checkout: the installed tree must hold every module by itself."""
+    code = "import walker_ros.nodes.sim, walker_ros.nodes.policy; print(walker_ros.__file__)"
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env=ros_env(colcon_install),
+        cwd=colcon_install,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert Path(out.stdout.strip()).is_relative_to(colcon_install)
+
+
+class Output:
+    """Collects a process's output on a thread, so a test can wait for one line of it."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.lines: list[str] = []
+        self.thread = threading.Thread(target=self._read, args=(proc,), daemon=True)
+        self.thread.start()
+
+    def _read(self, proc):
+        for line in iter(proc.stdout.readline, ""):
+            self.lines.append(line)
+
+    def wait_for(self, text: str, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(text in line for line in self.lines):
+                return True
+            time.sleep(0.1)
+        return False
+
+    def __str__(self):
+        self.thread.join(timeout=5)
+        return "".join(self.lines)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_installed_executables_start_and_stop_on_signals(colcon_install, sig):
     env = ros_env(colcon_install)
     lib = colcon_install / "walker_ros/lib/walker_ros"
-    procs = {
-        exe: subprocess.Popen(
-            [str(lib / exe)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    for exe in EXECUTABLES:
+        proc = subprocess.Popen(
+            [str(lib / exe)],
+            env=env,
+            cwd=colcon_install,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
         )
-        for exe in EXECUTABLES
-    }
-    time.sleep(6)
-    for proc in procs.values():
-        assert proc.poll() is None, proc.stdout.read()
+        output = Output(proc)
+        started = output.wait_for("ready", timeout=60)
+        assert started and proc.poll() is None, f"{exe}: {output}"
         proc.send_signal(sig)
-    for exe, proc in procs.items():
-        out, _ = proc.communicate(timeout=15)
-        assert proc.returncode == 0, f"{exe}: {out}"
-        assert "Traceback" not in out, out
+        assert proc.wait(timeout=20) == 0, f"{exe}: {output}"
+        assert "Traceback" not in str(output)

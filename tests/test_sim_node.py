@@ -1,5 +1,7 @@
 """The sim node in-process: it equals a plain Gymnasium env and survives bad input."""
 
+import resource
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -147,10 +149,17 @@ def test_reset_service_and_seed_change_apply_at_next_reset(ros):
 
 def test_ten_thousand_resets_in_a_row(ros):
     sim = ros.add(SimNode, parameter_overrides=lockstep())
+    for _ in range(100):
+        sim.reset_episode()
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     for _ in range(10_000):
         sim.reset_episode()
-    assert sim.episode_index == 10_000
+    grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before) / 1024
+    assert sim.episode_index == 10_100
     assert np.isfinite(contract.to_observation(sim.last_messages)).all()
+    assert grown_mib < 50, f"memory grew {grown_mib:.0f} MiB over 10,000 resets"
+    sim.physics_step(np.zeros(4, dtype=np.float32))  # and the last episode still steps
+    assert sim.episode_steps == 1
 
 
 def test_without_auto_reset_the_sim_waits_for_reset(ros):

@@ -59,7 +59,7 @@ COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
 )
 
-OUTCOMES = ("fell", "finished", "time_limit")
+OUTCOMES = ("fell", "finished", "time_limit", "reset")  # reset: ended by the reset service
 
 
 def stamp(step: int) -> Time:
@@ -83,45 +83,62 @@ class SensorMessages:
     contacts: tuple[Range, Range]
 
 
-def to_messages(state: RobotState, t: Time) -> SensorMessages:
-    """The messages the sim publishes for one physics step."""
-    joints = JointState()
+def new_messages() -> SensorMessages:
+    """A message set with the fields that never change filled in (names, frames, limits)."""
+    joints = JointState(name=list(JOINT_NAMES))
+    imu = Imu()
+    imu.header.frame_id = HULL_FRAME
+    twist = TwistStamped()
+    twist.header.frame_id = WORLD_FRAME
+    scan = LaserScan(
+        angle_min=LIDAR_ANGLE_MIN,
+        angle_max=LIDAR_ANGLE_MIN + (LIDAR_RAYS - 1) * LIDAR_ANGLE_INCREMENT,
+        angle_increment=LIDAR_ANGLE_INCREMENT,
+        scan_time=DT,
+        range_min=0.0,
+        range_max=LIDAR_RANGE,
+    )
+    scan.header.frame_id = LIDAR_FRAME
+    contacts = []
+    for frame in FOOT_FRAMES:
+        contact = Range(radiation_type=Range.INFRARED, min_range=0.0, max_range=0.0)
+        contact.header.frame_id = frame
+        contacts.append(contact)
+    return SensorMessages(joints, imu, twist, scan, (contacts[0], contacts[1]))
+
+
+def fill_messages(msgs: SensorMessages, state: RobotState, t: Time) -> SensorMessages:
+    """Write one physics step into `msgs` in place (the sim reuses one set: no allocations)."""
+    joints = msgs.joint_states
     joints.header.stamp = t
-    joints.name = list(JOINT_NAMES)
-    joints.position = list(state.joint_angles)
-    joints.velocity = list(state.joint_speeds)
-    joints.effort = list(state.joint_torques)
+    joints.position = state.joint_angles
+    joints.velocity = state.joint_speeds
+    joints.effort = state.joint_torques
 
     pitch = -state.hull_angle
-    imu = Imu()
-    imu.header.stamp, imu.header.frame_id = t, HULL_FRAME
+    imu = msgs.imu
+    imu.header.stamp = t
     imu.orientation.y, imu.orientation.w = math.sin(pitch / 2), math.cos(pitch / 2)
     imu.angular_velocity.y = -state.hull_angular_velocity
     imu.linear_acceleration.x, imu.linear_acceleration.z = specific_force(state)
 
-    twist = TwistStamped()
-    twist.header.stamp, twist.header.frame_id = t, WORLD_FRAME
+    twist = msgs.twist
+    twist.header.stamp = t
     twist.twist.linear.x, twist.twist.linear.z = state.hull_velocity
     twist.twist.angular.y = -state.hull_angular_velocity
 
-    scan = LaserScan()
-    scan.header.stamp, scan.header.frame_id = t, LIDAR_FRAME
-    scan.angle_min = LIDAR_ANGLE_MIN
-    scan.angle_increment = LIDAR_ANGLE_INCREMENT
-    scan.angle_max = LIDAR_ANGLE_MIN + (LIDAR_RAYS - 1) * LIDAR_ANGLE_INCREMENT
-    scan.scan_time = DT
-    scan.range_min, scan.range_max = 0.0, LIDAR_RANGE
-    scan.ranges = [f * LIDAR_RANGE if f < 1.0 else math.inf for f in state.lidar_fractions]
+    msgs.scan.header.stamp = t
+    msgs.scan.ranges = [f * LIDAR_RANGE if f < 1.0 else math.inf for f in state.lidar_fractions]
 
-    contacts = []
-    for frame, touching in zip(FOOT_FRAMES, state.contacts):
-        contact = Range()
-        contact.header.stamp, contact.header.frame_id = t, frame
-        contact.radiation_type = Range.INFRARED
-        contact.min_range = contact.max_range = 0.0
+    for contact, touching in zip(msgs.contacts, state.contacts):
+        contact.header.stamp = t
         contact.range = -math.inf if touching else math.inf
-        contacts.append(contact)
-    return SensorMessages(joints, imu, twist, scan, (contacts[0], contacts[1]))
+    return msgs
+
+
+def to_messages(state: RobotState, t: Time) -> SensorMessages:
+    """The messages the sim publishes for one physics step."""
+    return fill_messages(new_messages(), state, t)
 
 
 def to_observation(msgs: SensorMessages) -> np.ndarray:

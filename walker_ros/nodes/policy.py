@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, LaserScan, Range
 from std_msgs.msg import Float64MultiArray
@@ -17,6 +18,7 @@ from walker_ros.models import default_model
 from walker_ros.nodes.spin import StartupError, run
 
 Act = Callable[[np.ndarray], np.ndarray]
+STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 class StampSync:
@@ -53,6 +55,8 @@ class StampSync:
 class PolicyNode(Node):
     """Rebuilds the observation with the shared contract and commands `act(obs)`."""
 
+    REANSWER_AFTER = 0.5  # s; a repeated stamp older than this is a resend we must answer
+
     def __init__(self, name: str, make_act: Callable[[Node], Act], **kwargs):
         super().__init__(name, **kwargs)
         self.act = make_act(self)
@@ -75,18 +79,27 @@ class PolicyNode(Node):
             )
         self.steps = 0
         self.inference_s = 0.0
+        self.last_stamp, self.last_answer_time = -1, 0.0
+        self.create_timer(10.0, self.log_inference_time, clock=STEADY_CLOCK)
+        self.get_logger().info(f"{name} ready")
 
     def on_observation(self, t: int, msgs: contract.SensorMessages) -> None:
+        now = time.monotonic()
+        if t == self.last_stamp and now - self.last_answer_time < self.REANSWER_AFTER:
+            return  # a lockstep resend that crossed our answer: answering twice steps twice
+        self.last_stamp, self.last_answer_time = t, now
         obs = contract.to_observation(msgs)
         start = time.perf_counter()
         action = self.act(obs)
         self.inference_s += time.perf_counter() - start
         self.steps += 1
         self.commands.publish(Float64MultiArray(data=contract.action_to_effort(action)))
-        self.get_logger().info(
-            f"{self.steps} steps, mean inference {1e3 * self.inference_s / self.steps:.3f} ms",
-            throttle_duration_sec=10.0,
-        )
+
+    def log_inference_time(self) -> None:
+        """Off the hot path: a logger call costs more than a whole physics step."""
+        if self.steps:
+            mean_ms = 1e3 * self.inference_s / self.steps
+            self.get_logger().info(f"{self.steps} steps, mean inference {mean_ms:.3f} ms")
 
 
 def random_act(node: Node) -> Act:

@@ -7,6 +7,8 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, LaserScan, Range
@@ -33,10 +35,12 @@ class SimNode(Node):
         self.auto_reset = self.declare_parameter("auto_reset", True).value
         self.command_timeout = self.declare_parameter("command_timeout", 0.5).value
         self.resend_period = self.declare_parameter("resend_period", 1.0).value
+        self.publish_clock = self.declare_parameter("publish_clock", True).value
         if self.mode not in MODES:
             raise StartupError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
-        if not self.real_time_factor > 0:
-            raise StartupError("parameter real_time_factor must be > 0")
+        for name in ("real_time_factor", "command_timeout", "resend_period"):
+            if not self.get_parameter(name).value > 0:
+                raise StartupError(f"parameter {name} must be > 0")
 
         qos = contract.STEP_QOS
         self.joint_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos)
@@ -55,6 +59,7 @@ class SimNode(Node):
         self.rejected_commands = 0
         self.clipped_commands = 0
         self.physics_steps = 0  # global: the clock, never reset
+        self.last_messages = contract.new_messages()
         self.sim: WalkerSim | None = None
         self.seed: int | None = None
         self.episode_index = -1
@@ -62,10 +67,12 @@ class SimNode(Node):
 
         self.last_action = np.zeros(contract.ACT_DIM, dtype=np.float32)
         self.last_command_time = -np.inf
+        # Steady clock: with use_sim_time the sim must not pace itself by its own /clock.
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
         if self.mode == "realtime":
-            self.create_timer(DT / self.real_time_factor, self.on_tick)
+            self.create_timer(DT / self.real_time_factor, self.on_tick, clock=steady)
         else:
-            self.create_timer(self.resend_period, self.on_resend_check)
+            self.create_timer(self.resend_period, self.on_resend_check, clock=steady)
         self.get_logger().info(f"sim ready: mode={self.mode}, seed={self.seed}")
 
     # Episodes
@@ -100,6 +107,7 @@ class SimNode(Node):
 
     def physics_step(self, action: np.ndarray) -> None:
         if self.episode_over:
+            self.rejected_commands += 1
             self.get_logger().warning(
                 "episode over and auto_reset is off: call the reset service",
                 throttle_duration_sec=5.0,
@@ -118,7 +126,7 @@ class SimNode(Node):
     def publish_step(self, step: Step, with_reward: bool) -> None:
         self.physics_steps += 1
         self.stamp = contract.stamp(self.physics_steps)
-        self.last_messages = contract.to_messages(step.state, self.stamp)
+        contract.fill_messages(self.last_messages, step.state, self.stamp)
         self.publish_sensors()
         if with_reward:
             self.reward_pub.publish(Float64(data=step.reward))
@@ -126,7 +134,8 @@ class SimNode(Node):
 
     def publish_sensors(self) -> None:
         msgs = self.last_messages
-        self.clock_pub.publish(Clock(clock=self.stamp))
+        if self.publish_clock:
+            self.clock_pub.publish(Clock(clock=self.stamp))
         self.joint_pub.publish(msgs.joint_states)
         self.imu_pub.publish(msgs.imu)
         self.twist_pub.publish(msgs.twist)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections.abc import Callable
 
@@ -10,6 +11,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 class StartupError(Exception):
@@ -21,22 +23,25 @@ def keep_discovery_local() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-def spin_nodes(executor, nodes: list[Node]) -> None:
-    """spin_once in a loop: EventsExecutor.spin() ignores timers and signals in these wheels."""
-    for node in nodes:
-        executor.add_node(node)
-    while rclpy.ok(context=executor.context):
-        executor.spin_once(timeout_sec=0.1)
-
-
 def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Init, spin until SIGINT/SIGTERM, destroy, shut down; user errors end in one line."""
+    """Init, spin until SIGINT/SIGTERM, destroy, shut down; user errors end in one line.
+
+    Signals only raise a flag that the loop checks between callbacks, so a callback is never
+    cut off halfway (rclpy's own handler would invalidate the context under a publish).
+    EventsExecutor.spin() ignores timers and signals in these wheels: spin_once in a loop.
+    """
     keep_discovery_local()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
     node = None
     try:
         node = make_node()
-        spin_nodes(EventsExecutor(), [node])
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except StartupError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
