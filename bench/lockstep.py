@@ -20,7 +20,7 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 
-from walker_ros.nodes.policy import PolicyNode, random_act
+from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
 from walker_ros.walker_env import make_env
 
@@ -54,7 +54,7 @@ def lockstep(seconds: float, two_processes: bool) -> float:
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)
     executor = EventsExecutor(context=context)
-    policy = PolicyNode("random_policy", random_act, context=context)
+    policy = PolicyNode("random_policy", policy_act("random"), context=context)
     executor.add_node(policy)
     nodes, sim_process = [policy], None
     if two_processes:

@@ -12,7 +12,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from walker_ros import contract
-from walker_ros.nodes.policy import PolicyNode, random_act
+from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
 from walker_ros.walker_env import make_env
 
@@ -103,7 +103,7 @@ def test_sim_publishes_what_gymnasium_computes_across_resets(ros):
 
 def test_clock_and_stamps_never_go_back_across_resets(ros):
     listener = ros.add(Listener)
-    ros.add(PolicyNode, "random_policy", random_act)
+    ros.add(PolicyNode, "random_policy", policy_act("random"))
     ros.add(SimNode, parameter_overrides=lockstep(seed=2))
     assert ros.spin_until(lambda: len(listener.episodes) >= 2, timeout=60)
     steps = np.diff(listener.clock)
@@ -165,7 +165,7 @@ def test_ten_thousand_resets_in_a_row(ros):
 def test_without_auto_reset_the_sim_waits_for_reset(ros):
     sim = ros.add(SimNode, parameter_overrides=lockstep(auto_reset=False))
     listener = ros.add(Listener)
-    ros.add(PolicyNode, "random_policy", random_act)
+    ros.add(PolicyNode, "random_policy", policy_act("random"))
     assert ros.spin_until(lambda: len(listener.episodes) == 1, timeout=30)
     steps = sim.physics_steps
     ros.spin_for(0.3)
@@ -176,13 +176,13 @@ def test_without_auto_reset_the_sim_waits_for_reset(ros):
 def test_policy_started_before_or_after_the_sim_gets_going(ros, policy_first):
     listener = ros.add(Listener)
     if policy_first:
-        ros.add(PolicyNode, "random_policy", random_act)
+        ros.add(PolicyNode, "random_policy", policy_act("random"))
         ros.spin_for(0.5)
         ros.add(SimNode, parameter_overrides=lockstep(resend_period=0.2))
     else:
         ros.add(SimNode, parameter_overrides=lockstep(resend_period=0.2))
         ros.spin_for(1.0)
-        ros.add(PolicyNode, "random_policy", random_act)
+        ros.add(PolicyNode, "random_policy", policy_act("random"))
     assert ros.spin_until(lambda: len(listener.rewards) > 100, timeout=20)
 
 

@@ -9,7 +9,11 @@ import sys
 from walker_ros.executables import EXECUTABLES
 
 # Tool verbs: module with add_arguments(parser) and main(args) -> exit code.
-TOOLS = {"demo": "walker_ros.demo"}
+TOOLS = {
+    "demo": "walker_ros.demo",
+    "evaluate": "walker_ros.evaluation",
+    "plot": "walker_ros.plot_cli",
+}
 
 
 def _load(target: str):

@@ -30,12 +30,15 @@ EPISODE = "episode"
 CLOCK = "/clock"
 COMMANDS = "effort_controller/commands"
 RESET = "reset"
+MARKERS = "markers"  # visualization_msgs/MarkerArray, sim parameter markers_every
+CAMERA = "camera/image_raw"  # sensor_msgs/Image rgb8, sim parameter camera_every
 
 JOINT_NAMES = ("hip_1", "knee_1", "hip_2", "knee_2")
 WORLD_FRAME = "odom"
 HULL_FRAME = "base_link"
 LIDAR_FRAME = "lidar_link"  # at the hull, gravity-aligned: x forward, y up (world x-z plane)
 FOOT_FRAMES = ("leg_1_foot", "leg_2_foot")
+CAMERA_FRAME = "camera"  # the env's side view, following the hull (no TF)
 
 # Units and scales of the env (gymnasium/envs/box2d/bipedal_walker.py).
 MAX_EFFORT = 80.0  # N*m, MOTORS_TORQUE: |effort| = 80 * |action|
@@ -57,6 +60,14 @@ STEP_QOS = QoSProfile(
 )
 COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+)
+# Markers and camera images are big (an image is 720 kB): a short history, so a lockstep burst
+# costs little memory; a slow viewer skips frames instead.
+VISUAL_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
 )
 
 OUTCOMES = ("fell", "finished", "time_limit", "reset")  # reset: ended by the reset service

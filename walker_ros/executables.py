@@ -7,4 +7,6 @@ EXECUTABLES = {
     "sim": "walker_ros.nodes.sim:main",
     "random_policy": "walker_ros.nodes.policy:random_main",
     "td3_policy": "walker_ros.nodes.policy:td3_main",
+    "qlearning_policy": "walker_ros.nodes.policy:qlearning_main",
+    "mc_policy": "walker_ros.nodes.policy:mc_main",
 }

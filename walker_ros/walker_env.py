@@ -67,9 +67,9 @@ class Step:
 class WalkerSim:
     """A BipedalWalker env that reports the full robot state with every step."""
 
-    def __init__(self, hardcore: bool = False):
+    def __init__(self, hardcore: bool = False, render_mode: str | None = None):
         self.hardcore = hardcore
-        self.env = make_env(hardcore)
+        self.env = make_env(hardcore, render_mode=render_mode)  # "rgb_array": env.render() works
         self._previous_velocity: tuple[float, float] | None = None
 
     def reset(self, seed: int | None = None) -> Step:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-import numpy as np
 from geometry_msgs.msg import TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -16,8 +15,8 @@ from walker_ros import contract
 from walker_ros.agents.errors import ModelError
 from walker_ros.models import default_model
 from walker_ros.nodes.spin import StartupError, run
+from walker_ros.policies import Act, load_act
 
-Act = Callable[[np.ndarray], np.ndarray]
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
@@ -102,31 +101,33 @@ class PolicyNode(Node):
             self.get_logger().info(f"{self.steps} steps, mean inference {mean_ms:.3f} ms")
 
 
-def random_act(node: Node) -> Act:
-    """The paper's control group: uniform random actions, seeded by parameter `seed`."""
-    rng = np.random.default_rng(node.declare_parameter("seed", 0).value)
-    return lambda obs: rng.uniform(-1.0, 1.0, contract.ACT_DIM)
+def policy_act(policy: str) -> Callable[[Node], Act]:
+    """Node factory hook: parameters `model` (default: the shipped model) and `seed`."""
+
+    def make_act(node: Node) -> Act:
+        seed = node.declare_parameter("seed", 0).value
+        model = ""
+        if policy != "random":
+            model = node.declare_parameter("model", str(default_model(policy))).value
+        try:
+            act = load_act(policy, model, seed)
+        except ModelError as err:
+            raise StartupError(str(err)) from None
+        if model:
+            node.get_logger().info(f"{policy} policy from {model}")
+        return act
+
+    return make_act
 
 
-def random_main(args: list[str] | None = None) -> int:
-    return run(lambda: PolicyNode("random_policy", random_act), args)
+def _main(policy: str) -> Callable[[list[str] | None], int]:
+    def main(args: list[str] | None = None) -> int:
+        return run(lambda: PolicyNode(f"{policy}_policy", policy_act(policy)), args)
+
+    return main
 
 
-def td3_act(node: Node) -> Act:
-    """The trained TD3 actor from parameter `model` (default: the model shipped in the package)."""
-    import torch
-
-    from walker_ros.agents.td3 import TD3
-
-    torch.set_num_threads(1)
-    path = node.declare_parameter("model", str(default_model("td3"))).value
-    try:
-        agent = TD3.load_policy(path)
-    except ModelError as err:
-        raise StartupError(str(err)) from None
-    node.get_logger().info(f"TD3 policy from {path}")
-    return agent.predict
-
-
-def td3_main(args: list[str] | None = None) -> int:
-    return run(lambda: PolicyNode("td3_policy", td3_act), args)
+random_main = _main("random")
+td3_main = _main("td3")
+qlearning_main = _main("qlearning")
+mc_main = _main("mc")

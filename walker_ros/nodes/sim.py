@@ -11,11 +11,12 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState, LaserScan, Range
+from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
-from walker_ros import contract
+from walker_ros import contract, visualization
 from walker_ros.nodes.spin import StartupError, run
 from walker_ros.walker_env import DT, Step, WalkerSim
 
@@ -36,11 +37,16 @@ class SimNode(Node):
         self.command_timeout = self.declare_parameter("command_timeout", 0.5).value
         self.resend_period = self.declare_parameter("resend_period", 1.0).value
         self.publish_clock = self.declare_parameter("publish_clock", True).value
+        self.markers_every = self.declare_parameter("markers_every", 0).value
+        self.camera_every = self.declare_parameter("camera_every", 0).value
         if self.mode not in MODES:
             raise StartupError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
         for name in ("real_time_factor", "command_timeout", "resend_period"):
             if not self.get_parameter(name).value > 0:
                 raise StartupError(f"parameter {name} must be > 0")
+        for name in ("markers_every", "camera_every"):
+            if self.get_parameter(name).value < 0:
+                raise StartupError(f"parameter {name} must be >= 0 (0: off)")
 
         qos = contract.STEP_QOS
         self.joint_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos)
@@ -55,6 +61,17 @@ class SimNode(Node):
             Float64MultiArray, contract.COMMANDS, self.on_command, contract.COMMAND_QOS
         )
         self.create_service(Trigger, contract.RESET, self.on_reset)
+        # Visuals, off by default: with both off the hot path pays one integer check.
+        self.visuals = self.markers_every or self.camera_every
+        self.render_mode = "rgb_array" if self.camera_every else None
+        if self.markers_every:
+            self.marker_pub = self.create_publisher(
+                MarkerArray, contract.MARKERS, contract.VISUAL_QOS
+            )
+            self.marker_lifetime = visualization.lifetime_for(self.markers_every)
+            self.terrain_due = 0
+        if self.camera_every:
+            self.image_pub = self.create_publisher(Image, contract.CAMERA, contract.VISUAL_QOS)
 
         self.rejected_commands = 0
         self.clipped_commands = 0
@@ -87,7 +104,7 @@ class SimNode(Node):
         if self.sim is None or hardcore != self.sim.hardcore:
             if self.sim is not None:
                 self.sim.close()
-            self.sim = WalkerSim(hardcore)
+            self.sim = WalkerSim(hardcore, render_mode=self.render_mode)
             reseed = seed
         if seed != self.seed:
             reseed = seed
@@ -131,6 +148,24 @@ class SimNode(Node):
         if with_reward:
             self.reward_pub.publish(Float64(data=step.reward))
         self.last_publish_time = time.monotonic()
+        if self.visuals:
+            self.publish_visuals(new_episode=not with_reward)
+
+    def publish_visuals(self, new_episode: bool) -> None:
+        """Markers every `markers_every` steps and at each reset (the terrain then, and every
+        TERRAIN_EVERY steps for late viewers); the camera every `camera_every` steps."""
+        n = self.physics_steps
+        if self.markers_every and (new_episode or n % self.markers_every == 0):
+            terrain = new_episode or n >= self.terrain_due
+            if terrain:
+                self.terrain_due = n + visualization.TERRAIN_EVERY
+            self.marker_pub.publish(
+                visualization.scene_markers(
+                    self.sim.env, self.stamp, terrain=terrain, lifetime_s=self.marker_lifetime
+                )
+            )
+        if self.camera_every and n % self.camera_every == 0:
+            self.image_pub.publish(visualization.render_image(self.sim.env.render(), self.stamp))
 
     def publish_sensors(self) -> None:
         msgs = self.last_messages

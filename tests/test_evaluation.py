@@ -1,0 +1,62 @@
+"""`walker-ros evaluate`: the in-process env and the real nodes give the same returns."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import next_domain_id
+
+from walker_ros import cli
+from walker_ros.evaluation import Evaluation, evaluate, evaluate_through_ros
+from walker_ros.policies import load_act
+
+
+@pytest.fixture
+def own_domain(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
+
+
+@pytest.mark.parametrize("policy, episodes", [("random", 3), ("td3", 1)])
+def test_through_ros_gives_the_same_returns(own_domain, policy, episodes):
+    local = evaluate(load_act(policy, seed=8), episodes, seed=8)  # as the CLI seeds both
+    through_ros = evaluate_through_ros(policy, None, episodes, seed=8)
+    assert through_ros.returns == local.returns
+    assert through_ros.outcomes == local.outcomes
+    assert through_ros.steps == local.steps
+
+
+def test_seeding_follows_the_gymnasium_rule():
+    act = load_act("random", seed=0)
+    first = evaluate(act, 2, seed=3)
+    again = evaluate(load_act("random", seed=0), 2, seed=3)
+    assert first.returns == again.returns
+    assert evaluate(load_act("random", seed=0), 2, seed=4).returns != first.returns
+
+
+def test_summary_rates():
+    result = Evaluation()
+    for r, outcome in ((-100.0, "fell"), (300.0, "finished"), (-10.0, "time_limit"), (0, "fell")):
+        result.add(r, outcome, 10)
+    summary = result.summary()
+    assert summary["fall_rate"] == 0.5 and summary["finish_rate"] == 0.25
+    assert summary["mean"] == pytest.approx(np.mean([-100, 300, -10, 0]))
+    assert summary["min"] == -100.0 and summary["max"] == 300.0 and summary["episodes"] == 4
+
+
+def test_json_output(capsys):
+    assert cli.main(["evaluate", "--policy", "random", "--episodes", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    keys = {"mean", "std", "min", "max", "fall_rate", "finish_rate", "episodes", "returns"}
+    assert set(out) == keys
+    assert out["episodes"] == 2 and len(out["returns"]) == 2
+
+
+@pytest.mark.parametrize("content", [None, b"", b"not a torch file", b"PK\x03\x04garbage"])
+def test_bad_model_file_is_one_line_and_exit_2(tmp_path, capsys, content):
+    model = tmp_path / "td3.pt"
+    if content is not None:
+        model.write_bytes(content)
+    code = cli.main(["evaluate", "--policy", "td3", "--model", str(model), "--episodes", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert err[-1].startswith("error: ") and str(model) in err[-1]

@@ -1,0 +1,427 @@
+"""The seed paper's bucketed tabular learners for BipedalWalker-v3: Q-learning and Monte Carlo.
+
+Both see the walker through a `Discretizer` (a handful of observation features, a few buckets
+each, flattened to one integer state) and choose from `DEFAULT_ACTIONS`, a short list of fixed
+4-vector torque commands. Plain numpy, no ROS and no torch; models are `.npz` files read with
+`allow_pickle=False`, so loading one never runs code.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import json
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from walker_ros.agents.errors import ModelError
+
+OBS_DIM = 24
+ACT_DIM = 4
+
+
+@dataclass(frozen=True)
+class Discretizer:
+    """Bucketed state: each chosen observation feature is cut at fixed edges.
+
+    Feature `i` falls in bucket `bisect_right(edges[i], obs[features[i]])`, one of
+    `len(edges[i]) + 1`; the buckets combine mixed-radix into one index in
+    `[0, n_states)`. The defaults keep only what decides balance and gait phase, so the table
+    stays at 6,480 states, of which a walker visits about a quarter, most of them often:
+
+    - hull angle (obs 0), 5 buckets: pitching forward, a little forward, level, leaning back
+      (where the split-leg stance rests, about 0.45 rad), falling back. The last cut matters:
+      without it a resting stance and a backward fall share a state;
+    - hull angular velocity (obs 1), 3 buckets: pitching forward, steady, pitching back;
+    - horizontal velocity (obs 2), 3 buckets: backwards, slow, moving on;
+    - hip angles (obs 4, 9), 3 buckets each: leg behind, under, ahead of the hull;
+    - knee angles (obs 6, 11), 2 buckets each: bent or straight;
+    - foot contacts (obs 8, 13), 2 buckets each.
+
+    Lidar (obs 14-23) is left out: on flat ground it says little a greedy table can use.
+    """
+
+    features: tuple[int, ...] = (0, 1, 2, 4, 9, 6, 11, 8, 13)
+    """Observation indices, in the order their buckets are combined."""
+    edges: tuple[tuple[float, ...], ...] = (
+        (-0.25, -0.05, 0.2, 0.6),
+        (-0.05, 0.05),
+        (0.0, 0.1),
+        (-0.3, 0.4),
+        (-0.3, 0.4),
+        (0.2,),
+        (0.2,),
+        (0.5,),
+        (0.5,),
+    )
+    """Ascending cut points per feature; a feature with k edges has k + 1 buckets."""
+
+    def __post_init__(self) -> None:
+        if len(self.features) != len(self.edges) or not self.features:
+            raise ValueError("Discretizer needs one edge list per feature")
+        for index, cuts in zip(self.features, self.edges, strict=True):
+            if not 0 <= index < OBS_DIM:
+                raise ValueError(f"feature index {index} is outside the observation")
+            if not cuts or list(cuts) != sorted(cuts):
+                raise ValueError(f"edges of feature {index} must be non-empty and ascending")
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        """Buckets per feature."""
+        return tuple(len(cuts) + 1 for cuts in self.edges)
+
+    @property
+    def n_states(self) -> int:
+        """Size of the state space: the product of the bucket counts."""
+        return int(np.prod(self.sizes))
+
+    def __call__(self, obs: Sequence[float] | np.ndarray) -> int:
+        """The state index of one observation; plain Python because it runs every step."""
+        index = 0
+        for feature, cuts in zip(self.features, self.edges, strict=True):
+            index = index * (len(cuts) + 1) + bisect.bisect_right(cuts, float(obs[feature]))
+        return index
+
+    def to_json(self) -> str:
+        return json.dumps({"features": list(self.features), "edges": [list(e) for e in self.edges]})
+
+    @classmethod
+    def from_json(cls, text: str) -> Discretizer:
+        fields = json.loads(text)
+        return cls(
+            features=tuple(int(i) for i in fields["features"]),
+            edges=tuple(tuple(float(x) for x in cuts) for cuts in fields["edges"]),
+        )
+
+
+DEFAULT_ACTIONS = np.array(
+    [
+        [0.1, 0.0, -0.1, 0.1],  # 0: hold, leg 0 ahead: the safe default for unseen states
+        [-0.1, 0.1, 0.1, 0.0],  # 1: hold, leg 1 ahead (the mirror image of 0)
+        [0.2, 0.1, -0.2, 0.0],  # 2: firm hold, leg 0 ahead, its knee locked straight
+        [-0.2, 0.0, 0.2, 0.1],  # 3: firm hold, leg 1 ahead
+        [0.4, -0.3, -0.4, 0.3],  # 4: stride: leg 0 swings forward bent, leg 1 pushes straight
+        [-0.4, 0.3, 0.4, -0.3],  # 5: stride the other way
+        [0.2, 0.0, 0.2, 0.0],  # 6: both hips forward (catch a backward lean)
+        [-0.2, 0.0, -0.2, 0.0],  # 7: both hips back (catch a forward lean)
+    ],
+    dtype=np.float32,
+)
+"""Hand-picked gait primitives (hip 0, knee 0, hip 1, knee 1). BipedalWalker turns each entry
+into full motor speed in its sign with torque proportional to its size, and charges torque every
+step. The holds are split-leg stances chosen because they survive 10% random actions mixed in
+(weaker ones, such as 0.05 on the hips, fall after one wrong step, which makes every
+epsilon-greedy episode a coin toss); a hold costs about -13 over a 1600-step episode. Action 0
+comes first because argmax breaks ties toward it: a state the table knows nothing about holds."""
+
+
+@dataclass
+class _TabularConfig:
+    """Settings both learners share; defaults train in about two minutes of one CPU core."""
+
+    episodes: int = 1000
+    """Training episodes."""
+    gamma: float = 0.99
+    """Discount factor: a fall 100 steps ahead still weighs about -37."""
+    epsilon_start: float = 1.0
+    """Exploration rate of the first episode (1.0: uniformly random actions)."""
+    epsilon_end: float = 0.05
+    """Floor of the exploration rate (the holds survive this much noise)."""
+    epsilon_decay: float = 0.995
+    """Per-episode factor: epsilon = max(epsilon_end, epsilon_start * epsilon_decay**episode),
+    so the floor is reached after about 600 episodes."""
+    seed: int = 0
+    """Seeds the first env reset and the learner's numpy Generator."""
+    max_episode_steps: int | None = 400
+    """Training-only cap on episode length (None: the env's own 1600). Falls come early, so
+    later steps of a standing walker teach little and cost most of the time; a capped episode
+    ends as truncated, never as terminated. Evaluation always runs the env's full episodes."""
+    fall_reward: float | None = None
+    """Training-only reward shaping: the reward for a fall instead of the env's -100 (None keeps
+    the env's). Evaluation always scores the env's own reward."""
+
+    def epsilon(self, episode: int) -> float:
+        """Exploration rate for a 0-based episode index."""
+        return max(self.epsilon_end, self.epsilon_start * self.epsilon_decay**episode)
+
+
+@dataclass
+class QLearningConfig(_TabularConfig):
+    """Q-learning settings."""
+
+    alpha: float = 0.2
+    """Learning rate of the one-step update."""
+    initial_q: float = -2.0
+    """Starting value of every Q entry. Pessimistic on purpose: a hold is worth about -0.8
+    (its torque cost over the discount horizon), so with 0 every untried action would look
+    better than holding and greedy play would keep trying them until the walker fell."""
+
+
+@dataclass
+class MonteCarloConfig(_TabularConfig):
+    """Monte Carlo control settings: returns are averaged, so there is no learning rate."""
+
+    first_visit: bool = True
+    """Count only the first visit of a (state, action) pair in an episode (False: every one)."""
+
+
+class _TabularAgent:
+    """Table, action set and persistence; subclasses say how the table is learned."""
+
+    FORMAT: ClassVar[str]
+    CONFIG: ClassVar[type[_TabularConfig]]
+    TABLES: ClassVar[tuple[str, ...]]
+
+    def __init__(
+        self,
+        config: _TabularConfig | None = None,
+        discretizer: Discretizer | None = None,
+        actions: np.ndarray | None = None,
+    ):
+        self.config = config if config is not None else self.CONFIG()
+        self.discretizer = discretizer if discretizer is not None else Discretizer()
+        actions = DEFAULT_ACTIONS if actions is None else actions
+        self.actions = np.array(actions, dtype=np.float32)
+        if self.actions.ndim != 2 or self.actions.shape[1] != ACT_DIM or not len(self.actions):
+            raise ValueError(f"actions must be an (n, {ACT_DIM}) array")
+        if np.abs(self.actions).max() > 1.0:
+            raise ValueError("actions must lie in [-1, 1]")
+        self.rng = np.random.default_rng(self.config.seed)
+        shape = (self.discretizer.n_states, len(self.actions))
+        self._init_tables(shape)
+
+    def _init_tables(self, shape: tuple[int, int]) -> None:
+        raise NotImplementedError
+
+    def values(self, state: int) -> np.ndarray:
+        """Action values of one state, as the greedy choice sees them."""
+        raise NotImplementedError
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.actions)
+
+    def greedy_index(self, state: int) -> int:
+        """Best action index of a state; ties go to the lowest index (action 0 holds still)."""
+        return int(np.argmax(self.values(state)))
+
+    def explore_index(self, state: int, epsilon: float) -> int:
+        """Epsilon-greedy action index, drawn from the learner's own Generator."""
+        if self.rng.random() < epsilon:
+            return int(self.rng.integers(self.n_actions))
+        return self.greedy_index(state)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic action for one observation (evaluation and deployment)."""
+        return self.actions[self.greedy_index(self.discretizer(obs))].copy()
+
+    def explore(self, obs: np.ndarray, epsilon: float | None = None) -> np.ndarray:
+        """An epsilon-greedy action (default: the config's final epsilon)."""
+        eps = self.config.epsilon_end if epsilon is None else epsilon
+        return self.actions[self.explore_index(self.discretizer(obs), eps)].copy()
+
+    def save(self, path: str | Path) -> None:
+        """Write an `.npz` atomically: a crash leaves the old file or the new one."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        with tmp.open("wb") as file:
+            np.savez(
+                file,
+                format=np.array(self.FORMAT),
+                config=np.array(json.dumps(dataclasses.asdict(self.config))),
+                discretizer=np.array(self.discretizer.to_json()),
+                actions=self.actions,
+                **{name: getattr(self, name) for name in self.TABLES},
+            )
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Any:
+        """A learner rebuilt from a model file; ModelError (one line) on any bad file."""
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(f"{path}: model file not found")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {name: data[name] for name in data.files}
+        except Exception as err:  # zipfile, OSError, ValueError (pickled arrays), ...
+            raise ModelError(f"{path}: cannot read model file ({type(err).__name__})") from None
+        if "format" not in arrays or str(arrays["format"]) != cls.FORMAT:
+            raise ModelError(f"{path}: not a {cls.FORMAT} model")
+        try:
+            config = cls.CONFIG(**json.loads(str(arrays["config"])))
+            discretizer = Discretizer.from_json(str(arrays["discretizer"]))
+            agent = cls(config, discretizer, arrays["actions"])
+            for name in cls.TABLES:
+                table, expected = arrays[name], getattr(agent, name)
+                if table.shape != expected.shape or table.dtype.kind not in "fiu":
+                    raise ValueError(f"{name} is {table.dtype}{table.shape}")
+                setattr(agent, name, table.astype(expected.dtype))
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelError(f"{path}: model does not match {cls.__name__}: {err}") from None
+        return agent
+
+
+class QLearning(_TabularAgent):
+    """Off-policy TD control: Q[s, a] moves toward r + gamma * max Q[s'] after every step."""
+
+    FORMAT = "walker_ros.tabular.qlearning/1"
+    CONFIG = QLearningConfig
+    TABLES = ("q",)
+    config: QLearningConfig
+
+    def _init_tables(self, shape: tuple[int, int]) -> None:
+        self.q = np.full(shape, self.config.initial_q, dtype=np.float64)
+
+    def values(self, state: int) -> np.ndarray:
+        return self.q[state]
+
+    def update(
+        self, state: int, action: int, reward: float, next_state: int, terminated: bool
+    ) -> float:
+        """One Q-learning step; returns the TD error. A time-limit cut still bootstraps."""
+        bootstrap = 0.0 if terminated else self.config.gamma * float(self.q[next_state].max())
+        td_error = reward + bootstrap - float(self.q[state, action])
+        self.q[state, action] += self.config.alpha * td_error
+        return td_error
+
+
+class MonteCarlo(_TabularAgent):
+    """Monte Carlo control: Q[s, a] is the average discounted return that followed (s, a)."""
+
+    FORMAT = "walker_ros.tabular.monte_carlo/1"
+    CONFIG = MonteCarloConfig
+    TABLES = ("returns_sum", "counts")
+    config: MonteCarloConfig
+
+    def _init_tables(self, shape: tuple[int, int]) -> None:
+        self.returns_sum = np.zeros(shape, dtype=np.float64)
+        self.counts = np.zeros(shape, dtype=np.int64)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Mean return per (state, action); 0 where nothing was stored yet."""
+        return np.divide(
+            self.returns_sum,
+            self.counts,
+            out=np.zeros_like(self.returns_sum),
+            where=self.counts > 0,
+        )
+
+    def values(self, state: int) -> np.ndarray:
+        """Mean returns of a state's tried actions; untried ones rank last so the greedy choice
+        trusts only what it has seen (an unseen state falls back to action 0, hold)."""
+        counts = self.counts[state]
+        out = np.full(len(counts), -np.inf)
+        tried = counts > 0
+        out[tried] = self.returns_sum[state, tried] / counts[tried]
+        return out
+
+    def update_episode(
+        self, states: Sequence[int], actions: Sequence[int], rewards: Sequence[float]
+    ):
+        """Add one finished episode's discounted returns to the (state, action) averages."""
+        gamma, g = self.config.gamma, 0.0
+        returns = np.empty(len(rewards))
+        for t in range(len(rewards) - 1, -1, -1):
+            g = rewards[t] + gamma * g
+            returns[t] = g
+        s = np.asarray(states, dtype=np.int64)
+        a = np.asarray(actions, dtype=np.int64)
+        if self.config.first_visit:
+            flat = s * self.n_actions + a
+            _, first = np.unique(flat, return_index=True)
+            s, a, returns = s[first], a[first], returns[first]
+        np.add.at(self.returns_sum, (s, a), returns)
+        np.add.at(self.counts, (s, a), 1)
+
+
+EpisodeCallback = Callable[[dict[str, Any]], None]
+
+
+def _training_reward(reward: float, terminated: bool, config: _TabularConfig) -> float:
+    """The env's reward, with a fall's -100 replaced when `fall_reward` asks for it."""
+    if config.fall_reward is not None and terminated and reward == -100.0:
+        return config.fall_reward
+    return reward
+
+
+def train_qlearning(
+    env: gym.Env,
+    config: QLearningConfig | None = None,
+    on_episode: EpisodeCallback | None = None,
+    *,
+    discretizer: Discretizer | None = None,
+    actions: np.ndarray | None = None,
+) -> QLearning:
+    """Train Q-learning for `config.episodes` episodes of `env`, epsilon-greedy."""
+    agent = QLearning(config, discretizer, actions)
+    cfg = agent.config
+    disc = agent.discretizer
+    for episode in range(cfg.episodes):
+        obs, _ = env.reset(seed=cfg.seed) if episode == 0 else env.reset()
+        epsilon = cfg.epsilon(episode)
+        state, total, length = disc(obs), 0.0, 0
+        while True:
+            action = agent.explore_index(state, epsilon)
+            obs, reward, terminated, truncated, _ = env.step(agent.actions[action])
+            next_state = disc(obs)
+            length += 1
+            total += float(reward)
+            agent.update(
+                state,
+                action,
+                _training_reward(float(reward), terminated, cfg),
+                next_state,
+                terminated,
+            )
+            state = next_state
+            if terminated or truncated or length == cfg.max_episode_steps:
+                break
+        if on_episode is not None:
+            on_episode({"episode": episode, "return": total, "length": length, "epsilon": epsilon})
+    return agent
+
+
+def train_monte_carlo(
+    env: gym.Env,
+    config: MonteCarloConfig | None = None,
+    on_episode: EpisodeCallback | None = None,
+    *,
+    discretizer: Discretizer | None = None,
+    actions: np.ndarray | None = None,
+) -> MonteCarlo:
+    """Train Monte Carlo control for `config.episodes` epsilon-greedy episodes of `env`."""
+    agent = MonteCarlo(config, discretizer, actions)
+    cfg = agent.config
+    disc = agent.discretizer
+    for episode in range(cfg.episodes):
+        obs, _ = env.reset(seed=cfg.seed) if episode == 0 else env.reset()
+        epsilon = cfg.epsilon(episode)
+        states: list[int] = []
+        chosen: list[int] = []
+        rewards: list[float] = []
+        total = 0.0
+        while True:
+            state = disc(obs)
+            action = agent.explore_index(state, epsilon)
+            obs, reward, terminated, truncated, _ = env.step(agent.actions[action])
+            states.append(state)
+            chosen.append(action)
+            rewards.append(_training_reward(float(reward), terminated, cfg))
+            total += float(reward)
+            if terminated or truncated or len(rewards) == cfg.max_episode_steps:
+                break
+        agent.update_episode(states, chosen, rewards)
+        if on_episode is not None:
+            on_episode(
+                {"episode": episode, "return": total, "length": len(rewards), "epsilon": epsilon}
+            )
+    return agent

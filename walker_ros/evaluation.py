@@ -1,0 +1,190 @@
+"""`walker-ros evaluate`: returns, fall and finish rates of a policy over N episodes.
+
+Both paths seed the same way as the sim node (`reset(seed=seed)` once, then plain resets) and
+feed the policy the observation rebuilt from the sensor messages, so `--through-ros` (the real
+sim and policy nodes in lockstep) gives the same returns as the in-process env.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from walker_ros import contract
+from walker_ros.agents.errors import ModelError
+from walker_ros.policies import POLICIES, Act, load_act
+from walker_ros.walker_env import WalkerSim
+
+
+@dataclass
+class Evaluation:
+    """Per-episode results and their summary."""
+
+    returns: list[float] = field(default_factory=list)
+    outcomes: list[str] = field(default_factory=list)
+    steps: list[int] = field(default_factory=list)
+
+    def add(self, episode_return: float, outcome: str, steps: int) -> None:
+        self.returns.append(float(episode_return))
+        self.outcomes.append(outcome)
+        self.steps.append(int(steps))
+
+    def summary(self) -> dict:
+        r = np.array(self.returns)
+        n = len(r)
+        return {
+            "mean": float(r.mean()),
+            "std": float(r.std()),
+            "min": float(r.min()),
+            "max": float(r.max()),
+            "fall_rate": self.outcomes.count("fell") / n,
+            "finish_rate": self.outcomes.count("finished") / n,
+            "episodes": n,
+            "returns": self.returns,
+        }
+
+
+def sensed(step) -> np.ndarray:
+    """The observation as a policy node rebuilds it from the sim's messages."""
+    return contract.to_observation(contract.to_messages(step.state, contract.stamp(0)))
+
+
+def evaluate(
+    act: Act,
+    episodes: int,
+    seed: int,
+    hardcore: bool = False,
+    on_episode: Callable[[int, float, str], None] | None = None,
+) -> Evaluation:
+    """Run `act` in the in-process env for `episodes` episodes."""
+    sim = WalkerSim(hardcore)
+    result = Evaluation()
+    for index in range(episodes):
+        step = sim.reset(seed=seed if index == 0 else None)
+        total, n = 0.0, 0
+        while not step.done:
+            action = np.clip(act(sensed(step)), -1.0, 1.0).astype(np.float32)
+            step = sim.step(action)
+            total += step.reward
+            n += 1
+        result.add(total, step.outcome, n)
+        if on_episode is not None:
+            on_episode(index, total, step.outcome)
+    sim.close()
+    return result
+
+
+def evaluate_through_ros(
+    policy: str,
+    model: str | None,
+    episodes: int,
+    seed: int,
+    hardcore: bool = False,
+    on_episode: Callable[[int, float, str], None] | None = None,
+) -> Evaluation:
+    """Run the sim node and the policy node in lockstep (one process, own context)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+
+    from walker_ros.nodes.policy import PolicyNode
+    from walker_ros.nodes.sim import SimNode
+    from walker_ros.nodes.spin import keep_discovery_local
+
+    keep_discovery_local()
+    namespace = f"/walker_ros_eval_{os.getpid()}"  # other walkers in this domain stay apart
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = EventsExecutor(context=context)
+    result = Evaluation()
+    nodes = []
+
+    def on_message(msg: DiagnosticArray) -> None:
+        summary = contract.episode_summary(msg)
+        if len(result.returns) < episodes:
+            result.add(summary.episode_return, summary.outcome, summary.steps)
+            if on_episode is not None:
+                on_episode(summary.index, summary.episode_return, summary.outcome)
+
+    try:
+        act = load_act(policy, model, seed)
+        policy_node = PolicyNode(
+            f"{policy}_policy", lambda node: act, context=context, namespace=namespace
+        )
+        nodes.append(policy_node)
+        policy_node.create_subscription(
+            DiagnosticArray, contract.EPISODE, on_message, contract.STEP_QOS
+        )
+        params = [
+            Parameter("mode", value="lockstep"),
+            Parameter("seed", value=seed),
+            Parameter("hardcore", value=hardcore),
+        ]
+        nodes.append(SimNode(context=context, namespace=namespace, parameter_overrides=params))
+        for node in nodes:
+            executor.add_node(node)
+        while len(result.returns) < episodes and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
+    return result
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", choices=POLICIES, required=True, help="learner to evaluate")
+    parser.add_argument("--model", help="model file (default: the one shipped in the package)")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes (default: 100)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first reset (default 0)")
+    parser.add_argument("--hardcore", action="store_true", help="BipedalWalkerHardcore-v3")
+    parser.add_argument(
+        "--through-ros", action="store_true", help="run the real sim and policy nodes"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Evaluate a policy: mean, std, min, max return, fall and finish rates."""
+    if args.episodes < 1:
+        print("error: --episodes must be at least 1", file=sys.stderr)
+        return 2
+    bar = tqdm(total=args.episodes, desc=f"{args.policy}", unit="ep", file=sys.stderr)
+
+    def on_episode(index: int, episode_return: float, outcome: str) -> None:
+        bar.set_postfix_str(f"last {episode_return:.1f} ({outcome})")
+        bar.update()
+
+    try:
+        if args.through_ros:
+            result = evaluate_through_ros(
+                args.policy, args.model, args.episodes, args.seed, args.hardcore, on_episode
+            )
+        else:
+            act = load_act(args.policy, args.model, args.seed)
+            result = evaluate(act, args.episodes, args.seed, args.hardcore, on_episode)
+    except ModelError as err:
+        bar.close()
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    bar.close()
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{args.policy}: mean {summary['mean']:.2f} +- {summary['std']:.2f}, "
+            f"min {summary['min']:.2f}, max {summary['max']:.2f}, "
+            f"fall rate {summary['fall_rate']:.0%}, finish rate {summary['finish_rate']:.0%}"
+            f" over {summary['episodes']} episodes"
+        )
+    return 0

@@ -1,0 +1,230 @@
+"""The `recorder` node: the walker's topics into a rosbag2 bag (MCAP or sqlite3), bytes as they
+came off the wire (`raw=True`: nothing is deserialized or serialized again)."""
+
+from __future__ import annotations
+
+import importlib
+import time
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
+from std_msgs.msg import Float64, Float64MultiArray
+from visualization_msgs.msg import MarkerArray
+
+from walker_ros import bags, contract
+from walker_ros.nodes.spin import StartupError, run
+
+TRAINER_PROGRESS = "trainer/progress"  # recorded when a trainer publishes it (any type)
+# The contract's topics: subscribed at once, so not even the sim's first observation is lost.
+KNOWN_TYPES = {
+    contract.JOINT_STATES: JointState,
+    contract.IMU: Imu,
+    contract.TWIST: TwistStamped,
+    contract.SCAN: LaserScan,
+    contract.CONTACTS[0]: Range,
+    contract.CONTACTS[1]: Range,
+    contract.REWARD: Float64,
+    contract.EPISODE: DiagnosticArray,
+    contract.CLOCK: ClockMsg,
+    contract.COMMANDS: Float64MultiArray,
+    contract.MARKERS: MarkerArray,
+    contract.CAMERA: Image,
+}
+DEFAULT_TOPICS = [*KNOWN_TYPES, TRAINER_PROGRESS]
+DEPTH = 1000  # a lockstep burst is 10 messages a step: a slow disk must not drop any
+DISCOVERY_PERIOD = 0.5  # s, looking for topics not seen yet
+FLUSH_PERIOD = 1.0  # s: at most this much is lost to a SIGKILL (then `walker-ros bag reindex`)
+STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def default_output() -> str:
+    return time.strftime("walker_ros_%Y%m%d_%H%M%S")
+
+
+def type_name(msg_type) -> str:
+    """'sensor_msgs/msg/JointState' for the class sensor_msgs.msg.JointState."""
+    package = msg_type.__module__.split(".")[0]
+    return f"{package}/msg/{msg_type.__name__}"
+
+
+def import_type(name: str):
+    package, kind, cls = name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), cls)
+
+
+def _qos_time(duration) -> QosTime:
+    sec, nsec = divmod(duration.nanoseconds, 1_000_000_000)
+    return QosTime(sec, nsec)
+
+
+def to_bag_qos(profile: QoSProfile) -> Qos:
+    """An rclpy QoS profile as rosbag2 metadata writes it (the rmw enums' values)."""
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=profile.depth,
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=_qos_time(profile.deadline),
+        lifespan=_qos_time(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions,
+    )
+
+
+class RecorderNode(Node):
+    """Records `topics` into `output`; topics that appear later are found by a timer."""
+
+    def __init__(self, **kwargs):
+        super().__init__("recorder", **kwargs)
+        output = self.declare_parameter("output", "").value or default_output()
+        storage = self.declare_parameter("storage", "mcap").value
+        compression = self.declare_parameter("compression", "none").value
+        topics = self.declare_parameter("topics", DEFAULT_TOPICS).value
+        split_duration = self.declare_parameter(
+            "split_duration", 0.0, ParameterDescriptor(dynamic_typing=True)
+        ).value
+        split_size = self.declare_parameter("split_size", 0).value
+        if not topics:
+            raise StartupError("parameter topics is empty: nothing to record")
+        if isinstance(split_duration, bool) or not isinstance(split_duration, int | float):
+            raise StartupError("parameter split_duration must be a number of seconds")
+        if split_duration < 0 or split_size < 0:
+            raise StartupError("parameters split_duration and split_size must be >= 0")
+
+        self.topics = {self.resolve_topic_name(t): t for t in topics}  # resolved -> as given
+        self.known = {self.resolve_topic_name(t): cls for t, cls in KNOWN_TYPES.items()}
+        self.subscribed: dict[str, str] = {}  # resolved name -> type name
+        self.last_t = 0
+        self.sim_time = self.get_parameter("use_sim_time").value
+        try:
+            self.writer = bags.SplitWriter(
+                Path(output), storage, compression, round(split_duration * 1e9), split_size
+            )
+        except bags.BagError as err:
+            raise StartupError(str(err)) from None
+        self.closed = False
+
+        for name in self.topics:
+            if name in self.known:
+                self.subscribe(name, self.known[name], self.known_qos())
+        self.discovery = self.create_timer(DISCOVERY_PERIOD, self.discover, clock=STEADY_CLOCK)
+        self.create_timer(FLUSH_PERIOD, self.writer.flush, clock=STEADY_CLOCK)
+        self.discover()
+        self.get_logger().info(
+            f"recorder ready: {len(self.topics)} topics into {self.writer.path} "
+            f"({storage}, compression {compression})"
+        )
+
+    @staticmethod
+    def known_qos() -> QoSProfile:
+        # The contract's publishers are reliable: a reliable reader loses nothing.
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=DEPTH,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
+
+    def adapted_qos(self, name: str) -> QoSProfile:
+        """What `ros2 bag record` picks: reliable / transient-local only if every publisher
+        offers it, so the recorder matches all of them."""
+        offered = [p.qos_profile for p in self.get_publishers_info_by_topic(name)]
+        reliable = offered and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+        latched = offered and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=DEPTH,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+
+    def discover(self) -> None:
+        missing = [n for n in self.topics if n not in self.subscribed]
+        if not missing:
+            self.discovery.cancel()
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for name in missing:
+            if name not in graph:
+                continue
+            msgtype = graph[name][0]
+            if msgtype not in bags.typestore().fielddefs:
+                self.get_logger().warning(f"not recording {name}: {msgtype} is no Jazzy type")
+                self.subscribed[name] = msgtype
+                continue
+            try:
+                cls = import_type(msgtype)
+            except (ImportError, AttributeError, ValueError):
+                self.get_logger().warning(f"not recording {name}: cannot import {msgtype}")
+                self.subscribed[name] = msgtype
+                continue
+            self.subscribe(name, cls, self.adapted_qos(name))
+            self.get_logger().info(f"recording {name} ({msgtype})")
+
+    def subscribe(self, name: str, cls, qos: QoSProfile) -> None:
+        msgtype = type_name(cls)
+        self.subscribed[name] = msgtype
+        self.create_subscription(cls, name, self.make_callback(name, msgtype), qos, raw=True)
+
+    def make_callback(self, name: str, msgtype: str):
+        writer = self.writer
+        now = self.get_clock().now if self.sim_time else None
+        added = False
+        write = writer.write
+
+        def record(data: bytes) -> None:
+            nonlocal added
+            if self.closed:
+                return
+            if not added:
+                # The connection goes in with the publishers' offered QoS, known by now.
+                offered = self.get_publishers_info_by_topic(name)
+                qos = [to_bag_qos(p.qos_profile) for p in offered] or [
+                    to_bag_qos(contract.STEP_QOS)
+                ]
+                writer.add_topic(name, msgtype, qos)
+                added = True
+            # Strictly increasing receive times: the bag's order is the order things arrived
+            # (bags.transitions() pairs commands and rewards with observations by it).
+            t = now().nanoseconds if now else time.time_ns()
+            if t <= self.last_t:
+                t = self.last_t + 1
+            self.last_t = t
+            write(name, t, data)
+
+        return record
+
+    def close(self) -> None:
+        """Close the bag: index and metadata.yaml complete. Safe to call twice."""
+        if self.closed:
+            return
+        self.closed = True
+        self.writer.close()
+        total = self.writer.messages
+        paths = ", ".join(str(p) for p in self.writer.paths)
+        self.get_logger().info(f"recorder: {total} messages in {paths}")
+
+    def destroy_node(self) -> None:
+        if hasattr(self, "writer"):
+            self.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(RecorderNode, args)
