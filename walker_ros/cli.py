@@ -13,6 +13,7 @@ TOOLS = {
     "demo": "walker_ros.demo",
     "evaluate": "walker_ros.evaluation",
     "plot": "walker_ros.plot_cli",
+    "bag": "walker_ros.bag_cli",
 }
 
 

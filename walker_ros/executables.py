@@ -9,4 +9,5 @@ EXECUTABLES = {
     "td3_policy": "walker_ros.nodes.policy:td3_main",
     "qlearning_policy": "walker_ros.nodes.policy:qlearning_main",
     "mc_policy": "walker_ros.nodes.policy:mc_main",
+    "recorder": "walker_ros.nodes.recorder:main",
 }

@@ -33,7 +33,7 @@ class Discretizer:
     Feature `i` falls in bucket `bisect_right(edges[i], obs[features[i]])`, one of
     `len(edges[i]) + 1`; the buckets combine mixed-radix into one index in
     `[0, n_states)`. The defaults keep only what decides balance and gait phase, so the table
-    stays at 6,480 states, of which a walker visits about a quarter, most of them often:
+    stays at 6,480 states, of which a default training run visits about a fifth:
 
     - hull angle (obs 0), 5 buckets: pitching forward, a little forward, level, leaning back
       (where the split-leg stance rests, about 0.45 rad), falling back. The last cut matters:
@@ -186,15 +186,13 @@ class _TabularAgent:
     ):
         self.config = config if config is not None else self.CONFIG()
         self.discretizer = discretizer if discretizer is not None else Discretizer()
-        actions = DEFAULT_ACTIONS if actions is None else actions
-        self.actions = np.array(actions, dtype=np.float32)
+        self.actions = np.array(DEFAULT_ACTIONS if actions is None else actions, dtype=np.float32)
         if self.actions.ndim != 2 or self.actions.shape[1] != ACT_DIM or not len(self.actions):
             raise ValueError(f"actions must be an (n, {ACT_DIM}) array")
-        if np.abs(self.actions).max() > 1.0:
+        if not np.all(np.abs(self.actions) <= 1.0):
             raise ValueError("actions must lie in [-1, 1]")
         self.rng = np.random.default_rng(self.config.seed)
-        shape = (self.discretizer.n_states, len(self.actions))
-        self._init_tables(shape)
+        self._init_tables((self.discretizer.n_states, len(self.actions)))
 
     def _init_tables(self, shape: tuple[int, int]) -> None:
         raise NotImplementedError
@@ -208,7 +206,7 @@ class _TabularAgent:
         return len(self.actions)
 
     def greedy_index(self, state: int) -> int:
-        """Best action index of a state; ties go to the lowest index (action 0 holds still)."""
+        """Best action index of a state; ties go to the lowest index (action 0 holds)."""
         return int(np.argmax(self.values(state)))
 
     def explore_index(self, state: int, epsilon: float) -> int:
@@ -222,7 +220,7 @@ class _TabularAgent:
         return self.actions[self.greedy_index(self.discretizer(obs))].copy()
 
     def explore(self, obs: np.ndarray, epsilon: float | None = None) -> np.ndarray:
-        """An epsilon-greedy action (default: the config's final epsilon)."""
+        """An epsilon-greedy action (default epsilon: the config's floor)."""
         eps = self.config.epsilon_end if epsilon is None else epsilon
         return self.actions[self.explore_index(self.discretizer(obs), eps)].copy()
 
@@ -231,29 +229,41 @@ class _TabularAgent:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
-        with tmp.open("wb") as file:
-            np.savez(
-                file,
-                format=np.array(self.FORMAT),
-                config=np.array(json.dumps(dataclasses.asdict(self.config))),
-                discretizer=np.array(self.discretizer.to_json()),
-                actions=self.actions,
-                **{name: getattr(self, name) for name in self.TABLES},
-            )
-        os.replace(tmp, path)
+        try:
+            with tmp.open("wb") as file:
+                np.savez(
+                    file,
+                    format=np.array(self.FORMAT),
+                    config=np.array(json.dumps(dataclasses.asdict(self.config))),
+                    discretizer=np.array(self.discretizer.to_json()),
+                    actions=self.actions,
+                    **{name: getattr(self, name) for name in self.TABLES},
+                )
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
 
     @classmethod
     def load(cls, path: str | Path) -> Any:
-        """A learner rebuilt from a model file; ModelError (one line) on any bad file."""
+        """A learner rebuilt from a model file; ModelError (one line) on any bad file.
+
+        Read with `allow_pickle=False`, so an object array in the file is an error, not code.
+        """
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"{path}: model file not found")
         try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {name: data[name] for name in data.files}
+            loaded = np.load(path, allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):
+                raise ModelError(f"{path}: not an .npz model file")
+            with loaded:
+                arrays = {name: loaded[name] for name in loaded.files}
+        except ModelError:
+            raise
         except Exception as err:  # zipfile, OSError, ValueError (pickled arrays), ...
             raise ModelError(f"{path}: cannot read model file ({type(err).__name__})") from None
-        if "format" not in arrays or str(arrays["format"]) != cls.FORMAT:
+        fmt = arrays.get("format")
+        if fmt is None or fmt.dtype.kind != "U" or str(fmt) != cls.FORMAT:
             raise ModelError(f"{path}: not a {cls.FORMAT} model")
         try:
             config = cls.CONFIG(**json.loads(str(arrays["config"])))
@@ -262,7 +272,9 @@ class _TabularAgent:
             for name in cls.TABLES:
                 table, expected = arrays[name], getattr(agent, name)
                 if table.shape != expected.shape or table.dtype.kind not in "fiu":
-                    raise ValueError(f"{name} is {table.dtype}{table.shape}")
+                    raise ValueError(f"{name} is {table.dtype}{table.shape}, not {expected.shape}")
+                if not np.all(np.isfinite(table)):
+                    raise ValueError(f"{name} holds NaN or infinity")
                 setattr(agent, name, table.astype(expected.dtype))
         except (KeyError, TypeError, ValueError) as err:
             raise ModelError(f"{path}: model does not match {cls.__name__}: {err}") from None
@@ -308,16 +320,12 @@ class MonteCarlo(_TabularAgent):
     @property
     def q(self) -> np.ndarray:
         """Mean return per (state, action); 0 where nothing was stored yet."""
-        return np.divide(
-            self.returns_sum,
-            self.counts,
-            out=np.zeros_like(self.returns_sum),
-            where=self.counts > 0,
-        )
+        out = np.zeros_like(self.returns_sum)
+        return np.divide(self.returns_sum, self.counts, out=out, where=self.counts > 0)
 
     def values(self, state: int) -> np.ndarray:
-        """Mean returns of a state's tried actions; untried ones rank last so the greedy choice
-        trusts only what it has seen (an unseen state falls back to action 0, hold)."""
+        """Mean returns of a state's tried actions. Untried ones rank last, so greedy play
+        trusts only what it has seen, and a state never seen falls back to action 0 (hold)."""
         counts = self.counts[state]
         out = np.full(len(counts), -np.inf)
         tried = counts > 0
@@ -326,7 +334,7 @@ class MonteCarlo(_TabularAgent):
 
     def update_episode(
         self, states: Sequence[int], actions: Sequence[int], rewards: Sequence[float]
-    ):
+    ) -> None:
         """Add one finished episode's discounted returns to the (state, action) averages."""
         gamma, g = self.config.gamma, 0.0
         returns = np.empty(len(rewards))
@@ -336,14 +344,14 @@ class MonteCarlo(_TabularAgent):
         s = np.asarray(states, dtype=np.int64)
         a = np.asarray(actions, dtype=np.int64)
         if self.config.first_visit:
-            flat = s * self.n_actions + a
-            _, first = np.unique(flat, return_index=True)
+            _, first = np.unique(s * self.n_actions + a, return_index=True)
             s, a, returns = s[first], a[first], returns[first]
         np.add.at(self.returns_sum, (s, a), returns)
         np.add.at(self.counts, (s, a), 1)
 
 
 EpisodeCallback = Callable[[dict[str, Any]], None]
+"""Gets {"episode", "return" (the env's own reward), "length", "epsilon", "terminated"}."""
 
 
 def _training_reward(reward: float, terminated: bool, config: _TabularConfig) -> float:
@@ -351,6 +359,12 @@ def _training_reward(reward: float, terminated: bool, config: _TabularConfig) ->
     if config.fall_reward is not None and terminated and reward == -100.0:
         return config.fall_reward
     return reward
+
+
+def _reset(env: gym.Env, episode: int, seed: int) -> np.ndarray:
+    """Seed the env once, on the first reset; later resets continue its RNG."""
+    obs, _ = env.reset(seed=seed) if episode == 0 else env.reset()
+    return obs
 
 
 def train_qlearning(
@@ -361,32 +375,34 @@ def train_qlearning(
     discretizer: Discretizer | None = None,
     actions: np.ndarray | None = None,
 ) -> QLearning:
-    """Train Q-learning for `config.episodes` episodes of `env`, epsilon-greedy."""
+    """Train Q-learning online for `config.episodes` epsilon-greedy episodes of `env`."""
     agent = QLearning(config, discretizer, actions)
-    cfg = agent.config
-    disc = agent.discretizer
+    cfg, disc = agent.config, agent.discretizer
     for episode in range(cfg.episodes):
-        obs, _ = env.reset(seed=cfg.seed) if episode == 0 else env.reset()
+        state = disc(_reset(env, episode, cfg.seed))
         epsilon = cfg.epsilon(episode)
-        state, total, length = disc(obs), 0.0, 0
+        total, length, terminated = 0.0, 0, False
         while True:
             action = agent.explore_index(state, epsilon)
             obs, reward, terminated, truncated, _ = env.step(agent.actions[action])
             next_state = disc(obs)
-            length += 1
-            total += float(reward)
-            agent.update(
-                state,
-                action,
-                _training_reward(float(reward), terminated, cfg),
-                next_state,
-                terminated,
-            )
+            shaped = _training_reward(float(reward), terminated, cfg)
+            agent.update(state, action, shaped, next_state, terminated)
             state = next_state
+            total += float(reward)
+            length += 1
             if terminated or truncated or length == cfg.max_episode_steps:
                 break
         if on_episode is not None:
-            on_episode({"episode": episode, "return": total, "length": length, "epsilon": epsilon})
+            on_episode(
+                {
+                    "episode": episode,
+                    "return": total,
+                    "length": length,
+                    "epsilon": epsilon,
+                    "terminated": bool(terminated),
+                }
+            )
     return agent
 
 
@@ -398,17 +414,20 @@ def train_monte_carlo(
     discretizer: Discretizer | None = None,
     actions: np.ndarray | None = None,
 ) -> MonteCarlo:
-    """Train Monte Carlo control for `config.episodes` epsilon-greedy episodes of `env`."""
+    """Train Monte Carlo control for `config.episodes` epsilon-greedy episodes of `env`.
+
+    Episode 0 with epsilon_start 1.0 is the paper's random exploration; each finished episode
+    adds its returns to the averages, and the policy is greedy on them from then on.
+    """
     agent = MonteCarlo(config, discretizer, actions)
-    cfg = agent.config
-    disc = agent.discretizer
+    cfg, disc = agent.config, agent.discretizer
     for episode in range(cfg.episodes):
-        obs, _ = env.reset(seed=cfg.seed) if episode == 0 else env.reset()
+        obs = _reset(env, episode, cfg.seed)
         epsilon = cfg.epsilon(episode)
         states: list[int] = []
         chosen: list[int] = []
         rewards: list[float] = []
-        total = 0.0
+        total, terminated = 0.0, False
         while True:
             state = disc(obs)
             action = agent.explore_index(state, epsilon)
@@ -422,6 +441,12 @@ def train_monte_carlo(
         agent.update_episode(states, chosen, rewards)
         if on_episode is not None:
             on_episode(
-                {"episode": episode, "return": total, "length": len(rewards), "epsilon": epsilon}
+                {
+                    "episode": episode,
+                    "return": total,
+                    "length": len(rewards),
+                    "epsilon": epsilon,
+                    "terminated": bool(terminated),
+                }
             )
     return agent

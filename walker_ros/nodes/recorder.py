@@ -53,7 +53,13 @@ STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 def default_output() -> str:
-    return time.strftime("walker_ros_%Y%m%d_%H%M%S")
+    """walker_ros_YYYYmmdd_HHMMSS in the working directory (-2, -3... if taken this second)."""
+    base = time.strftime("walker_ros_%Y%m%d_%H%M%S")
+    name, n = base, 1
+    while Path(name).exists():
+        n += 1
+        name = f"{base}-{n}"
+    return name
 
 
 def type_name(msg_type) -> str:
@@ -107,7 +113,7 @@ class RecorderNode(Node):
         if split_duration < 0 or split_size < 0:
             raise StartupError("parameters split_duration and split_size must be >= 0")
 
-        self.topics = {self.resolve_topic_name(t): t for t in topics}  # resolved -> as given
+        self.topics = {self.resolve(t): t for t in topics}  # resolved -> as given
         self.known = {self.resolve_topic_name(t): cls for t, cls in KNOWN_TYPES.items()}
         self.subscribed: dict[str, str] = {}  # resolved name -> type name
         self.last_t = 0
@@ -130,6 +136,13 @@ class RecorderNode(Node):
             f"recorder ready: {len(self.topics)} topics into {self.writer.path} "
             f"({storage}, compression {compression})"
         )
+
+    def resolve(self, topic: str) -> str:
+        try:
+            return self.resolve_topic_name(topic)
+        except RuntimeError as err:  # rclpy's RCLError: an invalid name
+            message = str(err).split(", at ")[0]
+            raise StartupError(f"parameter topics: bad topic name {topic!r}: {message}") from None
 
     @staticmethod
     def known_qos() -> QoSProfile:

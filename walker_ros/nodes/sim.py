@@ -7,9 +7,11 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
 from std_msgs.msg import Float64, Float64MultiArray
@@ -33,7 +35,7 @@ class SimNode(Node):
         self.real_time_factor = self.declare_parameter("real_time_factor", 1.0).value
         self.declare_parameter("seed", 0)
         self.declare_parameter("hardcore", False)
-        self.auto_reset = self.declare_parameter("auto_reset", True).value
+        self.declare_parameter("auto_reset", True)
         self.command_timeout = self.declare_parameter("command_timeout", 0.5).value
         self.resend_period = self.declare_parameter("resend_period", 1.0).value
         self.publish_clock = self.declare_parameter("publish_clock", True).value
@@ -80,6 +82,8 @@ class SimNode(Node):
         self.sim: WalkerSim | None = None
         self.seed: int | None = None
         self.episode_index = -1
+        self.reseed_requested = False
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         self.reset_episode()
 
         self.last_action = np.zeros(contract.ACT_DIM, dtype=np.float32)
@@ -95,25 +99,34 @@ class SimNode(Node):
     # Episodes
 
     def reset_episode(self) -> None:
-        """New episode. A changed `seed` or `hardcore` parameter applies here."""
+        """New episode. A changed `seed` or `hardcore` parameter applies here.
+
+        Seeding starts a fresh env: Box2D's world keeps state across resets, so in Gymnasium
+        itself reset(seed=s) after other episodes differs from a new env's reset(seed=s). A
+        fresh world makes a run a function of its seed and actions alone.
+        """
         if self.episode_index >= 0 and not self.episode_over:
             self.publish_episode("reset")
         seed = self.get_parameter("seed").value
         hardcore = self.get_parameter("hardcore").value
-        reseed = None
-        if self.sim is None or hardcore != self.sim.hardcore:
+        reseed = (
+            self.sim is None
+            or hardcore != self.sim.hardcore
+            or seed != self.seed
+            or self.reseed_requested
+        )
+        if reseed:
             if self.sim is not None:
                 self.sim.close()
             self.sim = WalkerSim(hardcore, render_mode=self.render_mode)
-            reseed = seed
-        if seed != self.seed:
-            reseed = seed
+        self.reseed_requested = False
         self.seed = seed
-        step = self.sim.reset(seed=reseed)
+        step = self.sim.reset(seed=seed if reseed else None)
         self.episode_index += 1
         self.episode_steps = 0
         self.episode_return = 0.0
         self.episode_over = False
+        self.advance_clock()
         self.publish_step(step, with_reward=False)
 
     def publish_episode(self, outcome: str) -> None:
@@ -133,16 +146,21 @@ class SimNode(Node):
         step = self.sim.step(action)
         self.episode_steps += 1
         self.episode_return += step.reward
-        self.publish_step(step, with_reward=True)
+        self.advance_clock()
         if step.done:
+            # Before the step's sensors: whoever has the sensors of a final step has (almost
+            # surely) its outcome too. DDS orders messages per topic only.
             self.publish_episode(step.outcome)
             self.episode_over = True
-            if self.auto_reset:
-                self.reset_episode()
+        self.publish_step(step, with_reward=True)
+        if step.done and self.get_parameter("auto_reset").value:
+            self.reset_episode()
 
-    def publish_step(self, step: Step, with_reward: bool) -> None:
+    def advance_clock(self) -> None:
         self.physics_steps += 1
         self.stamp = contract.stamp(self.physics_steps)
+
+    def publish_step(self, step: Step, with_reward: bool) -> None:
         contract.fill_messages(self.last_messages, step.state, self.stamp)
         self.publish_sensors()
         if with_reward:
@@ -214,10 +232,20 @@ class SimNode(Node):
             self.publish_sensors()
             self.last_publish_time = time.monotonic()
 
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Setting `seed`, even to its current value, reseeds at the next reset (as
+        Gymnasium's reset(seed=...) does)."""
+        if any(p.name == "seed" for p in params):
+            self.reseed_requested = True
+        return SetParametersResult(successful=True)
+
     def on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.reset_episode()
         response.success = True
-        response.message = f"episode {self.episode_index} started"
+        # The stamp lets a client tell the new episode's first observation from older ones.
+        response.message = (
+            f"episode {self.episode_index} started at {contract.stamp_ns(self.stamp)} ns"
+        )
         return response
 
 

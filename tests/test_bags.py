@@ -1,0 +1,277 @@
+"""Bags: a lockstep run recorded in one process reads back complete with two independent
+readers, exports to exactly the transitions Gymnasium computes, and the tools report it."""
+
+from __future__ import annotations
+
+import shutil
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import RosHarness
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosbags.highlevel import AnyReader
+
+from walker_ros import bag_cli, bags, cli, contract
+from walker_ros.nodes.policy import PolicyNode, policy_act
+from walker_ros.nodes.recorder import KNOWN_TYPES, RecorderNode
+from walker_ros.nodes.sim import SimNode
+from walker_ros.walker_env import make_env
+
+SEED = 3  # with the random policy (seed 0): episodes of 59 (fell), 95 (fell), 1600 (time limit)
+EPISODES = 3
+
+
+class Counting(Node):
+    """Counts what is published on every topic the recorder records by default."""
+
+    def __init__(self, **kwargs):
+        super().__init__("counting", **kwargs)
+        self.counts = Counter()
+        for name, cls in KNOWN_TYPES.items():
+            topic = self.resolve_topic_name(name)
+            self.create_subscription(
+                cls, name, lambda m, t=topic: self.counts.update([t]), RecorderNode.known_qos()
+            )
+
+
+class StoppableDriver(PolicyNode):
+    """The random policy, until told to stop answering (then the lockstep sim stops too)."""
+
+    stopped = False
+
+    def on_observation(self, t, msgs):
+        if not self.stopped:
+            super().on_observation(t, msgs)
+
+
+def record_run(ros: RosHarness, out: Path, episodes: int, seed: int = SEED, **params):
+    """Recorder first (so nothing is missed), then policy and sim; stop after `episodes`."""
+    overrides = [Parameter("output", value=str(out))]
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    recorder = ros.add(RecorderNode, parameter_overrides=overrides)
+    counting = ros.add(Counting)
+    driver = ros.add(StoppableDriver, "random_policy", policy_act("random"))
+    sim = ros.add(
+        SimNode,
+        parameter_overrides=[
+            Parameter("mode", value="lockstep"),
+            Parameter("seed", value=seed),
+            Parameter("resend_period", value=1000.0),  # no resends: counts stay exact
+        ],
+    )
+    assert ros.spin_until(lambda: sim.episode_index >= episodes, timeout=45)
+    driver.stopped = True
+    steps = -1
+    while steps != sim.physics_steps:  # the commands still in flight drain
+        steps = sim.physics_steps
+        ros.spin_for(0.3)
+    recorder.close()
+    return sim, counting.counts
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """One recorded run shared by the read-only tests (the `ros` fixture's harness)."""
+    out = tmp_path_factory.mktemp("bags") / "run"
+    ros = RosHarness()
+    try:
+        sim, counts = record_run(ros, out, EPISODES)
+    finally:
+        ros.close()
+    return out, sim.physics_steps, counts
+
+
+def test_counts_match_what_was_published_with_both_readers(recording):
+    out, physics_steps, published = recording
+    assert published[f"/{contract.JOINT_STATES}"] == physics_steps
+    assert published[f"/{contract.EPISODE}"] == EPISODES
+
+    info = bags.info(out)
+    assert {t.name: t.count for t in info.topics if t.count} == dict(published)
+    assert info.messages == sum(published.values())
+
+    with AnyReader([out]) as reader:
+        counts = Counter()
+        for connection, _, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            counts[connection.topic] += 1
+            if connection.topic == "/joint_states":
+                assert list(msg.name) == list(contract.JOINT_NAMES)
+        assert counts == published
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        # As discovery reports them (DDS does not tell the history): what rosbag2 writes too.
+        assert qos["/joint_states"][0].reliability.name == "RELIABLE"
+        assert qos["/joint_states"][0].durability.name == "VOLATILE"
+
+    with next(out.glob("*.mcap")).open("rb") as stream:
+        mcap = make_reader(stream, decoder_factories=[DecoderFactory()])
+        counts = Counter()
+        for _, channel, _, decoded in mcap.iter_decoded_messages():
+            counts[channel.topic] += 1
+            if channel.topic == "/episode":
+                assert contract.episode_summary(decoded).outcome in contract.OUTCOMES
+        assert counts == published
+        assert mcap.get_summary().statistics.message_count == sum(published.values())
+
+
+def test_export_equals_gymnasium_with_the_recorded_actions(recording, tmp_path):
+    out, _, _ = recording
+    target, result = bags.export(out, tmp_path / "transitions")
+    assert target.name == "transitions.npz" and result.skipped == 0
+    data = np.load(target, allow_pickle=False)
+    for name in ("obs", "action", "reward", "next_obs", "terminated", "truncated"):
+        assert len(data[name]) == len(result) > 1000
+
+    env = make_env()
+    obs, _ = env.reset(seed=SEED)
+    ends = []
+    for k in range(len(result)):
+        np.testing.assert_allclose(data["obs"][k], obs, atol=1e-5, rtol=0)
+        obs, reward, terminated, truncated, _ = env.step(data["action"][k])
+        np.testing.assert_allclose(data["next_obs"][k], obs, atol=1e-5, rtol=0)
+        assert data["reward"][k] == pytest.approx(reward, abs=1e-9)
+        assert (data["terminated"][k], data["truncated"][k]) == (terminated, truncated)
+        if terminated or truncated:
+            ends.append("time_limit" if truncated else "fell")
+            obs, _ = env.reset()
+    assert ends == [r.outcome for r in bags.episodes(out).rows]
+
+
+def test_info_prints_what_ros2_bag_info_prints(recording):
+    out, physics_steps, _ = recording
+    text = bags.format_info(bags.info(out))
+    lines = text.splitlines()
+    assert lines[0] == ""
+    labels = [line[:19] for line in lines[1:10]]
+    assert [label.strip() for label in labels] == [
+        "Files:",
+        "Bag size:",
+        "Storage id:",
+        "ROS Distro:",
+        "Duration:",
+        "Start:",
+        "End:",
+        "Messages:",
+        "Topic information:",
+    ]
+    assert lines[1] == f"Files:             {out.name}.mcap"
+    assert lines[3] == "Storage id:        mcap"
+    assert (
+        f"Topic: /joint_states | Type: sensor_msgs/msg/JointState | Count: {physics_steps} | "
+        "Serialization Format: cdr"
+    ) in text
+    topic_lines = [line for line in lines if "Topic: " in line]
+    assert all(line.index("Topic: ") == 19 for line in topic_lines)
+    assert lines[5].startswith("Duration:          ") and lines[5].endswith("s")
+
+
+def test_episodes_and_the_cli(recording, tmp_path, capsys):
+    out, _, _ = recording
+    report = bags.episodes(out)
+    assert [(r.index, r.steps, r.outcome) for r in report.rows] == [
+        (0, 59, "fell"),
+        (1, 95, "fell"),
+        (2, 1600, "time_limit"),
+    ]
+    assert all(r.seed == SEED for r in report.rows)
+    assert cli.main(["bag", "episodes", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "3 episodes, 1754 steps" in text and "fell 2, time_limit 1" in text
+
+    assert cli.main(["bag", "info", str(out)]) == 0
+    assert "Topic information: " in capsys.readouterr().out
+    assert cli.main(["bag", "plot", str(out), str(tmp_path / "run.png"), "--episode", "1"]) == 0
+    assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert cli.main(["bag", "export", str(out), str(tmp_path / "t.npz")]) == 0
+    assert "1754 transitions, 3 episode ends" in capsys.readouterr().out
+
+
+def test_user_errors_are_one_line(recording, tmp_path, capsys):
+    out, _, _ = recording
+    (tmp_path / "t.npz").write_bytes(b"")
+    for argv in (
+        ["bag", "info", str(tmp_path / "missing")],
+        ["bag", "episodes", str(tmp_path)],  # a folder, but no bag
+        ["bag", "export", str(out), str(tmp_path / "t.npz")],  # output exists
+        ["bag", "plot", str(out), str(tmp_path / "p.png"), "--episode", "9"],
+        ["bag", "reindex", str(out)],  # has its metadata
+    ):
+        assert cli.main(argv) == 1, argv
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and err.count("\n") == 1, err
+    with pytest.raises(bags.BagError, match="exists already"):
+        bags.BagWriter(out)
+    assert bag_cli.__doc__
+
+
+def test_reindex_rebuilds_the_metadata_of_a_bag_left_without_one(recording, tmp_path):
+    out, _, published = recording
+    copy = tmp_path / out.name
+    shutil.copytree(out, copy)
+    (copy / "metadata.yaml").unlink()
+    with pytest.raises(bags.BagError, match="reindex"):
+        bags.info(copy)
+    info = bags.reindex(copy)
+    assert {t.name: t.count for t in info.topics if t.count} == dict(published)
+    assert info.start_ns == bags.info(out).start_ns
+    assert bags.transitions(copy).reward.tolist() == bags.transitions(out).reward.tolist()
+    assert sorted(p.name for p in copy.iterdir()) == ["metadata.yaml", f"{out.name}.mcap"]
+
+
+def test_sqlite3_storage_with_compression(ros, tmp_path):
+    out = tmp_path / "run_db3"
+    sim, published = record_run(ros, out, episodes=1, storage="sqlite3", compression="zstd")
+    info = bags.info(out)
+    assert info.storage_id == "sqlite3" and info.files == (f"{out.name}.db3",)
+    assert info.compression == "zstd"
+    assert {t.name: t.count for t in info.topics if t.count} == dict(published)
+    with AnyReader([out]) as reader:
+        counts = Counter(c.topic for c, _, _ in reader.messages())
+    assert counts == published
+    result = bags.transitions(out)
+    assert len(result) == sim.physics_steps - 2  # two reset observations: no transition
+    assert result.terminated.sum() == 1
+
+
+def test_split_by_size_rolls_over_into_complete_bags(ros, tmp_path):
+    out = tmp_path / "split"
+    _, published = record_run(ros, out, episodes=1, split_size=15_000)
+    parts = [out, *sorted(tmp_path.glob("split_*"), key=lambda p: int(p.name.split("_")[1]))]
+    assert len(parts) >= 3
+    total = Counter()
+    for part in parts:
+        info = bags.info(part)  # each split a complete bag, with metadata and index
+        total.update({t.name: t.count for t in info.topics})
+    assert +total == published
+
+
+def test_writer_and_reindex_of_a_cut_off_mcap_file(tmp_path):
+    """What a SIGKILL leaves: flushed chunks, the last one cut off, no summary, no metadata."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    float64 = store.types["std_msgs/msg/Float64"]
+    out = tmp_path / "cut"
+    writer = bags.BagWriter(out).open()
+    connection = writer.add_topic("/reward", "std_msgs/msg/Float64")
+    file, sizes = out / "cut.mcap", []
+    for i in range(1000):
+        data = bytes(store.serialize_cdr(float64(float(i)), float64.__msgtype__))
+        writer.write(connection, 1000 + i, data)
+        if i in (599, 999):
+            writer.flush()
+            sizes.append(file.stat().st_size)
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    (killed / "killed.mcap").write_bytes(file.read_bytes()[: sum(sizes) // 2])  # mid-chunk
+    writer.close()
+    info = bags.reindex(killed)
+    assert info.count("/reward") == 600 and info.start_ns == 1000
+    with AnyReader([killed]) as reader:
+        values = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()]
+    assert values == [float(i) for i in range(600)]

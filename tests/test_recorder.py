@@ -1,0 +1,200 @@
+"""The recorder node: refuses to overwrite, finds topics that appear later, closes the bag on
+SIGINT/SIGTERM, and leaves a bag that `reindex` repairs after a SIGKILL."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from std_msgs.msg import String
+
+from walker_ros import bags
+from walker_ros.nodes.policy import PolicyNode, policy_act
+from walker_ros.nodes.recorder import RecorderNode
+from walker_ros.nodes.sim import SimNode
+from walker_ros.nodes.spin import StartupError
+
+WALKER_ROS = Path(sys.executable).with_name("walker-ros")
+
+
+def test_an_existing_output_is_a_startup_error_never_an_overwrite(ros, tmp_path):
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "taken" / "keep.txt").write_text("mine")
+    with pytest.raises(StartupError, match="exists already"):
+        ros.add(
+            RecorderNode, parameter_overrides=[Parameter("output", value=str(tmp_path / "taken"))]
+        )
+    assert [p.name for p in (tmp_path / "taken").iterdir()] == ["keep.txt"]
+
+
+@pytest.mark.parametrize(
+    "name, value, match",
+    [
+        ("storage", "rosbag", "storage must be one of"),
+        ("compression", "lz4", "compression must be one of"),
+        ("split_size", -1, "must be >= 0"),
+        ("topics", ["bad topic"], "bad topic name"),
+    ],
+)
+def test_bad_parameters_are_startup_errors(ros, tmp_path, name, value, match):
+    params = [Parameter("output", value=str(tmp_path / "bag")), Parameter(name, value=value)]
+    with pytest.raises(StartupError, match=match):
+        ros.add(RecorderNode, parameter_overrides=params)
+
+
+def test_default_output_is_a_timestamped_folder(ros, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    recorder = ros.add(RecorderNode)
+    recorder.close()
+    (folder,) = tmp_path.iterdir()
+    assert re.fullmatch(r"walker_ros_\d{8}_\d{6}", folder.name)
+    assert (folder / "metadata.yaml").is_file()
+
+
+def test_topics_that_appear_later_are_found_with_their_qos(ros, tmp_path):
+    out = tmp_path / "late"
+    recorder = ros.add(
+        RecorderNode,
+        parameter_overrides=[
+            Parameter("output", value=str(out)),
+            Parameter("topics", value=["chatter", "/joint_states"]),
+        ],
+    )
+    ros.spin_for(0.3)
+    talker = ros.add(Node, "talker")
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    pub = talker.create_publisher(String, "chatter", best_effort)
+    assert ros.spin_until(lambda: "/chatter" in recorder.subscribed, timeout=10)
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0, timeout=10)
+    for i in range(20):
+        pub.publish(String(data=f"hello {i}"))
+        ros.spin_for(0.01)
+    ros.spin_for(0.2)
+    recorder.close()
+    with AnyReader([out]) as reader:
+        (connection,) = reader.connections
+        assert connection.msgtype == "std_msgs/msg/String"
+        assert connection.ext.offered_qos_profiles[0].reliability.name == "BEST_EFFORT"
+        texts = [
+            reader.deserialize(raw, connection.msgtype).data for _, _, raw in reader.messages()
+        ]
+    assert texts == [f"hello {i}" for i in range(20)]
+
+
+class Process:
+    """A `walker-ros` subprocess whose output a test can wait for."""
+
+    def __init__(self, args, domain_id, cwd):
+        env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
+        self.proc = subprocess.Popen(
+            [str(WALKER_ROS), *args],
+            env=env,
+            cwd=cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self.lines: list[str] = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in iter(self.proc.stdout.readline, ""):
+            self.lines.append(line)
+
+    def wait_for(self, text, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(text in line for line in self.lines):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def output(self):
+        self.reader.join(timeout=5)
+        return "".join(self.lines)
+
+
+def run_walker(ros, tmp_path, out, sig):
+    """A recorder process records the sim and policy of this process; then `sig` ends it.
+
+    The loop starts only once the recorder's subscriptions matched (discovery across
+    processes takes a while; a lockstep sim would be far ahead by then)."""
+    recorder = Process(["recorder", "--ros-args", "-p", f"output:={out}"], ros.domain_id, tmp_path)
+    try:
+        assert recorder.wait_for("ready", timeout=30), recorder.output()
+        sim = ros.add(
+            SimNode,
+            parameter_overrides=[
+                Parameter("mode", value="lockstep"),
+                Parameter("resend_period", value=0.2),  # then the first observation again
+            ],
+        )
+        pubs = [sim.joint_pub, sim.imu_pub, sim.twist_pub, sim.scan_pub, *sim.contact_pubs]
+        pubs += [sim.reward_pub, sim.episode_pub]
+        assert ros.spin_until(lambda: all(p.get_subscription_count() for p in pubs), 20)
+        policy = ros.add(PolicyNode, "random_policy", policy_act("random"))
+        assert ros.spin_until(lambda: policy.commands.get_subscription_count() >= 2, 20)
+        assert ros.spin_until(lambda: sim.physics_steps > 500, timeout=30)
+        if sig == signal.SIGKILL:
+            ros.spin_for(1.5)  # past the recorder's flush period
+        recorder.proc.send_signal(sig)
+        code = recorder.proc.wait(timeout=20)
+    finally:
+        if recorder.proc.poll() is None:
+            recorder.proc.kill()
+    return code, recorder.output(), sim
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signals_close_the_bag_completely(ros, tmp_path, sig):
+    out = tmp_path / "signalled"
+    code, output, _ = run_walker(ros, tmp_path, out, sig)
+    assert code == 0 and "Traceback" not in output, output
+    info = bags.info(out)
+    assert info.count("/joint_states") > 400  # the recorder lags a little behind
+    with AnyReader([out]) as reader:
+        assert sum(1 for _ in reader.messages()) == info.messages
+    result = bags.transitions(out)  # recorded from the first step: lockstep pairing holds
+    assert len(result) > 400 and result.skipped == 0
+
+
+def test_after_sigkill_reindex_recovers_the_flushed_messages(ros, tmp_path):
+    out = tmp_path / "killed"
+    code, output, sim = run_walker(ros, tmp_path, out, signal.SIGKILL)
+    assert "ready" in output
+    assert code == -signal.SIGKILL
+    assert not (out / "metadata.yaml").exists()
+    with pytest.raises(bags.BagError, match="reindex"):
+        bags.info(out)
+    info = bags.reindex(out)
+    assert 400 < info.count("/joint_states") <= sim.physics_steps + 1  # + 1: the resend
+    with AnyReader([out]) as reader:
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+    assert len(bags.transitions(out)) > 400
+
+
+def test_an_existing_output_fails_the_executable_in_one_line(tmp_path):
+    (tmp_path / "taken").mkdir()
+    result = subprocess.run(
+        [str(WALKER_ROS), "recorder", "--ros-args", "-p", f"output:={tmp_path / 'taken'}"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"error: {tmp_path / 'taken'} exists already; bags are never overwritten"
+    ]
