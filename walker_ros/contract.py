@@ -30,6 +30,7 @@ EPISODE = "episode"
 CLOCK = "/clock"
 COMMANDS = "effort_controller/commands"
 RESET = "reset"
+TRAINER_PROGRESS = "trainer/progress"  # one DiagnosticArray per training episode
 MARKERS = "markers"  # visualization_msgs/MarkerArray, sim parameter markers_every
 CAMERA = "camera/image_raw"  # sensor_msgs/Image rgb8, sim parameter camera_every
 

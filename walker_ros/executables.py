@@ -9,5 +9,6 @@ EXECUTABLES = {
     "td3_policy": "walker_ros.nodes.policy:td3_main",
     "qlearning_policy": "walker_ros.nodes.policy:qlearning_main",
     "mc_policy": "walker_ros.nodes.policy:mc_main",
+    "trainer": "walker_ros.nodes.trainer:main",
     "recorder": "walker_ros.nodes.recorder:main",
 }

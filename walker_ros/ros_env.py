@@ -153,8 +153,17 @@ class RosWalkerEnv(gym.Env):
         return obs, {}
 
     def step(self, action):
+        self.send(action)
+        return self.receive()
+
+    def send(self, action) -> None:
+        """First half of a step: command the sim (a vector of envs sends to all, then
+        receives from all, so sims in other processes step in parallel)."""
         efforts = contract.action_to_effort(np.asarray(action, dtype=np.float32))
         self.commands.publish(Float64MultiArray(data=efforts))
+
+    def receive(self):
+        """Second half of a step: what the sim published for it."""
         obs = self._next_observation()
         self._spin_until(lambda: bool(self.rewards), "reward")
         reward = self.rewards.popleft()

@@ -16,6 +16,8 @@ import numpy as np
 import torch
 
 from walker_ros.agents.td3 import TD3, TD3Config, load_tensors, save_tensors
+from walker_ros.evaluation import evaluate
+from walker_ros.walker_env import FALL_REWARD
 
 EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
 EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
@@ -36,11 +38,13 @@ class TrainConfig:
     eval_interval: int = 10_000
     """Steps between deterministic evaluations; 0 disables them."""
     eval_episodes: int = 10
-    """Episodes per evaluation, on seeds eval_seed, eval_seed + 1, ..."""
+    """Episodes per evaluation: reset(seed=eval_seed), then plain resets (as `evaluate`)."""
     eval_seed: int = 1_000_000
     """First seed of the fixed evaluation episodes (kept apart from training seeds)."""
     fall_reward: float | None = None
     """Training-only reward for a fall instead of the env's -100 (None keeps -100)."""
+    hardcore: bool = False
+    """Evaluate on BipedalWalkerHardcore-v3 (the training env is the caller's)."""
     torch_threads: int = 1
     """Intra-op threads; 1 is fastest on a busy 2-core machine."""
 
@@ -49,23 +53,7 @@ def episode_outcome(terminated: bool, reward: float) -> str:
     """'fell', 'finished' or 'time_limit': BipedalWalker gives exactly -100 for a fall."""
     if not terminated:
         return "time_limit"
-    return "fell" if reward == -100.0 else "finished"
-
-
-def evaluate_policy(
-    act: Callable[[np.ndarray], np.ndarray], env: gym.Env, episodes: int, seed: int
-) -> list[tuple[float, str]]:
-    """(return, outcome) of each deterministic episode on seeds seed, seed + 1, ..."""
-    results = []
-    for i in range(episodes):
-        obs, _ = env.reset(seed=seed + i)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(act(obs))
-            total += float(reward)
-            done = terminated or truncated
-        results.append((total, episode_outcome(terminated, float(reward))))
-    return results
+    return "fell" if reward == FALL_REWARD else "finished"
 
 
 class _CsvLog:
@@ -74,7 +62,7 @@ class _CsvLog:
     def __init__(self, path: Path, fields: tuple[str, ...]):
         new = not path.exists()
         self.file = path.open("a", newline="")
-        self.writer = csv.DictWriter(self.file, fieldnames=fields)
+        self.writer = csv.DictWriter(self.file, fieldnames=fields, extrasaction="ignore")
         if new:
             self.writer.writeheader()
 
@@ -86,20 +74,36 @@ class _CsvLog:
         self.file.close()
 
 
+def step_all(envs: list[gym.Env], actions: list[np.ndarray]) -> list[tuple]:
+    """One step of every env. Envs with send/receive (RosWalkerEnv) get all commands first,
+    so sims in other processes step in parallel, as a vector env."""
+    if all(hasattr(env, "send") for env in envs):
+        for env, action in zip(envs, actions):
+            env.send(action)
+        return [env.receive() for env in envs]
+    return [env.step(action) for env, action in zip(envs, actions)]
+
+
 def train_td3(
-    env: gym.Env,
+    env: gym.Env | list[gym.Env],
     cfg: TrainConfig,
     agent_cfg: TD3Config | None = None,
-    eval_env: gym.Env | None = None,
     log: Callable[[str], None] = print,
     on_episode: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] = lambda: False,
 ) -> TD3:
-    """Train until cfg.total_steps, resuming from out_dir/checkpoint.pt if it exists."""
+    """Train until cfg.total_steps (or should_stop()), resuming from out_dir/checkpoint.pt.
+
+    `env` may be a list: each step collects one transition from every env, and the learner
+    makes one update per transition, as with a single env.
+    """
+    envs = env if isinstance(env, list) else [env]
     torch.set_num_threads(cfg.torch_threads)
     torch.set_flush_denormal(True)  # subnormal Adam state is slow on CPU
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    agent = TD3(env.observation_space.shape[0], env.action_space.shape[0], agent_cfg, cfg.seed)
+    space = envs[0]
+    agent = TD3(space.observation_space.shape[0], space.action_space.shape[0], agent_cfg, cfg.seed)
     step, episode = 0, 0
     checkpoint = out / "checkpoint.pt"
     if checkpoint.exists():
@@ -117,66 +121,72 @@ def train_td3(
     best_mean = max((float(r["mean"]) for r in _read_csv(out / "evals.csv")), default=-np.inf)
     start_time, start_step = time.perf_counter(), step
 
-    # A resumed run cannot restore the env's internal RNG: it reseeds with seed + episode.
-    obs, _ = env.reset(seed=cfg.seed + episode)
-    ep_return, ep_len = 0.0, 0
-    while step < cfg.total_steps:
-        action = agent.explore(obs, step)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        train_reward = float(reward)
-        if cfg.fall_reward is not None and terminated and reward == -100.0:
-            train_reward = cfg.fall_reward
-        agent.buffer.add(obs, action, train_reward, next_obs, terminated)
-        obs = next_obs
-        ep_return += float(reward)
-        ep_len += 1
-        step += 1
-        if step > agent.config.learning_starts:
-            agent.update()
+    def save_checkpoint() -> None:
+        # Between steps; an episode in progress is not replayed on resume.
+        save_tensors(
+            {"agent": agent.training_state(), "step": step, "episode": episode}, checkpoint
+        )
 
-        if terminated or truncated:
-            wall = time.perf_counter() - start_time
-            row = {
-                "episode": episode,
-                "step": step,
-                "return": round(ep_return, 3),
-                "length": ep_len,
-                "outcome": episode_outcome(terminated, float(reward)),
-                "wall_s": round(wall, 1),
-                "steps_per_s": round((step - start_step) / max(wall, 1e-9), 1),
-            }
-            episodes_log.write(row)
-            if on_episode is not None:
-                on_episode(row)
-            episode += 1
-            obs, _ = env.reset()
-            ep_return, ep_len = 0.0, 0
-
-        if eval_env is not None and cfg.eval_interval and step % cfg.eval_interval == 0:
-            results = evaluate_policy(agent.predict, eval_env, cfg.eval_episodes, cfg.eval_seed)
-            returns = np.array([r for r, _ in results])
-            evals_log.write(
-                {
-                    "step": step,
+    # A resumed run cannot restore an env's internal RNG: it reseeds with seed + episode.
+    obs = [e.reset(seed=cfg.seed + episode + i)[0] for i, e in enumerate(envs)]
+    ep_return, ep_len = [0.0] * len(envs), [0] * len(envs)
+    losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
+    while step < cfg.total_steps and not should_stop():
+        actions = [agent.explore(o, step) for o in obs]
+        for i, (next_obs, reward, terminated, truncated, _) in enumerate(step_all(envs, actions)):
+            train_reward = float(reward)
+            if cfg.fall_reward is not None and terminated and reward == FALL_REWARD:
+                train_reward = cfg.fall_reward
+            agent.buffer.add(obs[i], actions[i], train_reward, next_obs, terminated)
+            obs[i] = next_obs
+            ep_return[i] += float(reward)
+            ep_len[i] += 1
+            step += 1
+            if step > agent.config.learning_starts:
+                for name, value in agent.update().items():
+                    losses[name].append(value)
+            if terminated or truncated:
+                wall = time.perf_counter() - start_time
+                row = {
                     "episode": episode,
-                    "mean": round(float(returns.mean()), 3),
-                    "std": round(float(returns.std()), 3),
-                    "min": round(float(returns.min()), 3),
-                    "max": round(float(returns.max()), 3),
-                    "wall_s": round(time.perf_counter() - start_time, 1),
+                    "step": step,
+                    "return": round(ep_return[i], 3),
+                    "length": ep_len[i],
+                    "outcome": episode_outcome(terminated, float(reward)),
+                    "wall_s": round(wall, 1),
+                    "steps_per_s": round((step - start_step) / max(wall, 1e-9), 1),
+                    **{k: float(np.mean(v)) if v else float("nan") for k, v in losses.items()},
                 }
-            )
-            log(f"step {step}: eval mean {returns.mean():.1f} +- {returns.std():.1f}")
-            if returns.mean() > best_mean:
-                best_mean = float(returns.mean())
-                save_tensors(agent.policy_state(), out / "best.pt")
-        if step % cfg.checkpoint_interval == 0 or step == cfg.total_steps:
-            # Checkpoints land between episodes' steps; the partial episode is not replayed.
-            save_tensors(
-                {"agent": agent.training_state(), "step": step, "episode": episode},
-                checkpoint,
-            )
-    save_tensors(agent.policy_state(), out / "final.pt")
+                losses = {k: [] for k in losses}
+                episodes_log.write(row)
+                if on_episode is not None:
+                    on_episode(row)
+                episode += 1
+                obs[i], _ = envs[i].reset()
+                ep_return[i], ep_len[i] = 0.0, 0
+            if cfg.eval_interval and step % cfg.eval_interval == 0:
+                result = evaluate(agent.predict, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore)
+                returns = np.array(result.returns)
+                evals_log.write(
+                    {
+                        "step": step,
+                        "episode": episode,
+                        "mean": round(float(returns.mean()), 3),
+                        "std": round(float(returns.std()), 3),
+                        "min": round(float(returns.min()), 3),
+                        "max": round(float(returns.max()), 3),
+                        "wall_s": round(time.perf_counter() - start_time, 1),
+                    }
+                )
+                log(f"step {step}: eval mean {returns.mean():.1f} +- {returns.std():.1f}")
+                if returns.mean() > best_mean:
+                    best_mean = float(returns.mean())
+                    save_tensors(agent.policy_state(), out / "best.pt")
+            if step % cfg.checkpoint_interval == 0:
+                save_checkpoint()
+    save_checkpoint()
+    if step >= cfg.total_steps:
+        save_tensors(agent.policy_state(), out / "final.pt")
     episodes_log.close()
     evals_log.close()
     return agent

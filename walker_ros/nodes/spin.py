@@ -23,8 +23,15 @@ def keep_discovery_local() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+def run(
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    work: Callable[[Node, Callable[[], bool]], None] | None = None,
+) -> int:
     """Init, spin until SIGINT/SIGTERM, destroy, shut down; user errors end in one line.
+
+    `work(node, stopped)` replaces spinning for a node with a job of its own (the trainer):
+    it runs until done or until `stopped()` turns true.
 
     Signals only raise a flag that the loop checks between callbacks, so a callback is never
     cut off halfway (rclpy's own handler would invalidate the context under a publish).
@@ -38,6 +45,9 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     node = None
     try:
         node = make_node()
+        if work is not None:
+            work(node, lambda: bool(stop))
+            return 0
         executor = EventsExecutor()
         executor.add_node(node)
         while not stop and rclpy.ok():

@@ -1,0 +1,121 @@
+"""The trainer node: local and ROS experience, CSV logs, checkpoints, resume, progress."""
+
+import csv
+import threading
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from walker_ros import contract
+from walker_ros.agents.tabular import QLearning
+from walker_ros.agents.td3 import TD3, load_tensors
+from walker_ros.nodes.sim import SimNode
+from walker_ros.nodes.spin import StartupError
+from walker_ros.nodes.trainer import TrainerNode
+
+
+def params(**values):
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def tiny_td3(out, **extra):
+    values = dict(
+        algorithm="td3",
+        output=str(out),
+        total_steps=300,
+        learning_starts=100,
+        checkpoint_interval=100,
+        eval_interval=150,
+        eval_episodes=1,
+        batch_size=16,
+    )
+    return params(**{**values, **extra})
+
+
+def rows(path):
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
+    out = tmp_path / "run"
+    trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out))
+    progress = []
+    ros.add(Node, "watcher").create_subscription(
+        DiagnosticArray, contract.TRAINER_PROGRESS, progress.append, contract.STEP_QOS
+    )
+    model = trainer.train(lambda: False)
+    assert TD3.load_policy(model).predict(make_obs()).shape == (4,)
+    first = rows(out / "episodes.csv")
+    assert first and int(first[-1]["step"]) <= 300
+    assert [r["step"] for r in rows(out / "evals.csv")] == ["150", "300"]
+    assert (out / "checkpoint.pt").exists()
+    ros.spin_until(lambda: len(progress) >= len(first), timeout=5)
+    assert len(progress) == len(first)
+
+    again = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, total_steps=450))
+    again.train(lambda: False)
+    state = load_tensors(out / "checkpoint.pt")
+    assert int(state["step"]) == 450  # 150 more steps, not 450 from scratch
+    assert int(state["episode"]) >= len(first)
+    assert [r["step"] for r in rows(out / "evals.csv")] == ["150", "300", "450"]
+
+
+def test_stop_request_checkpoints_and_returns(ros, tmp_path):
+    out = tmp_path / "run"
+    trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, total_steps=100_000))
+    calls = []
+    trainer.train(lambda: calls.append(1) or len(calls) > 50)
+    assert (out / "checkpoint.pt").exists()
+    assert not (out / "final.pt").exists()
+
+
+def test_ros_source_drives_several_sims_like_a_vector_env(ros, tmp_path):
+    for ns in ("/w1", "/w2"):
+        ros.add(SimNode, namespace=ns, parameter_overrides=params(mode="lockstep"))
+    spinning = threading.Event()
+
+    def spin():
+        while not spinning.is_set():
+            ros.executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        out = tmp_path / "run"
+        trainer = TrainerNode(
+            context=ros.context,
+            parameter_overrides=tiny_td3(out, source="ros", namespaces=["/w1", "/w2"]),
+        )
+        trainer.train(lambda: False)
+        trainer.destroy_node()
+    finally:
+        spinning.set()
+        thread.join()
+    assert rows(out / "episodes.csv")
+    assert (out / "model.pt").exists()
+
+
+def test_tabular_training_writes_a_loadable_table(ros, tmp_path):
+    out = tmp_path / "q"
+    trainer = ros.add(
+        TrainerNode, parameter_overrides=params(algorithm="qlearning", episodes=3, output=str(out))
+    )
+    model = trainer.train(lambda: False)
+    assert QLearning.load(model).act(make_obs()).shape == (4,)
+    assert len(rows(out / "episodes.csv")) == 3
+
+
+def test_bad_parameters_are_startup_errors(ros):
+    with pytest.raises(StartupError, match="algorithm"):
+        ros.add(TrainerNode, parameter_overrides=params(algorithm="ppo"))
+    with pytest.raises(StartupError, match="source"):
+        ros.add(TrainerNode, parameter_overrides=params(source="cloud"))
+
+
+def make_obs():
+    from walker_ros.walker_env import make_env
+
+    return make_env().reset(seed=0)[0]

@@ -1,0 +1,161 @@
+"""The `trainer` node: learns a policy from a local env or from sim nodes over ROS."""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from walker_ros import contract
+from walker_ros.nodes.spin import StartupError, run
+from walker_ros.walker_env import FALL_REWARD, make_env
+
+ALGORITHMS = ("td3", "qlearning", "mc")
+SOURCES = ("local", "ros")
+
+
+class TrainerNode(Node):
+    """Runs one training job; every finished episode is logged to CSV and published on
+    `trainer/progress`. TD3 checkpoints atomically and resumes from `output`."""
+
+    def __init__(self, **kwargs):
+        super().__init__("trainer", **kwargs)
+        declare = self.declare_parameter
+        self.algorithm = declare("algorithm", "td3").value
+        self.source = declare("source", "local").value
+        self.namespaces = list(declare("namespaces", [""]).value)
+        self.total_steps = declare("total_steps", 500_000).value
+        self.episodes = declare("episodes", 1000).value
+        self.seed = declare("seed", 0).value
+        self.output = declare("output", "").value or f"runs/{self.algorithm}"
+        self.checkpoint_interval = declare("checkpoint_interval", 20_000).value
+        self.eval_interval = declare("eval_interval", 20_000).value
+        self.eval_episodes = declare("eval_episodes", 10).value
+        self.hardcore = declare("hardcore", False).value
+        self.fall_reward = declare("fall_reward", -10.0).value
+        self.batch_size = declare("batch_size", 100).value
+        self.learning_starts = declare("learning_starts", 10_000).value
+        if self.algorithm not in ALGORITHMS:
+            raise StartupError(f"parameter algorithm must be one of {ALGORITHMS}")
+        if self.source not in SOURCES:
+            raise StartupError(f"parameter source must be one of {SOURCES}")
+        for name in ("total_steps", "episodes", "checkpoint_interval", "batch_size"):
+            if not self.get_parameter(name).value > 0:
+                raise StartupError(f"parameter {name} must be > 0")
+        self.progress = self.create_publisher(
+            DiagnosticArray, contract.TRAINER_PROGRESS, contract.STEP_QOS
+        )
+        self.get_logger().info(
+            f"trainer ready: {self.algorithm} from {self.source} into {self.output}"
+        )
+
+    def publish_progress(self, row: dict) -> None:
+        status = DiagnosticStatus(name="trainer", message=self.algorithm)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in row.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.progress.publish(msg)
+        self.get_logger().info(
+            f"episode {row['episode']}: return {row['return']:.1f} ({row.get('outcome', '')})",
+            throttle_duration_sec=10.0,
+        )
+
+    def make_envs(self) -> list:
+        if self.source == "local":
+            return [make_env(self.hardcore)]
+        from walker_ros.ros_env import RosWalkerEnv, SimNotResponding
+
+        try:
+            return [
+                RosWalkerEnv(namespace=ns, hardcore=self.hardcore, context=self.context)
+                for ns in self.namespaces
+            ]
+        except SimNotResponding as err:
+            raise StartupError(f"{err}: start `walker-ros sim` (any mode) first") from None
+
+    def train(self, stopped: Callable[[], bool]) -> Path:
+        """Train, then copy the model to OUTPUT/model.pt (td3) or OUTPUT/model.npz."""
+        out = Path(self.output)
+        envs = self.make_envs()
+        try:
+            if self.algorithm == "td3":
+                model = self._train_td3(envs, out, stopped)
+            else:
+                model = self._train_tabular(envs[0], out)
+        finally:
+            for env in envs:
+                env.close()
+        self.get_logger().info(f"model written to {model}")
+        return model
+
+    def _train_td3(self, envs: list, out: Path, stopped: Callable[[], bool]) -> Path:
+        from walker_ros.agents.td3 import TD3Config
+        from walker_ros.training import TrainConfig, train_td3
+
+        fall = None if self.fall_reward == FALL_REWARD else self.fall_reward
+        cfg = TrainConfig(
+            total_steps=self.total_steps,
+            seed=self.seed,
+            out_dir=str(out),
+            checkpoint_interval=self.checkpoint_interval,
+            eval_interval=self.eval_interval,
+            eval_episodes=self.eval_episodes,
+            fall_reward=fall,
+            hardcore=self.hardcore,
+        )
+        train_td3(
+            envs,
+            cfg,
+            TD3Config(batch_size=self.batch_size, learning_starts=self.learning_starts),
+            log=self.get_logger().info,
+            on_episode=self.publish_progress,
+            should_stop=stopped,
+        )
+        best = out / "best.pt" if (out / "best.pt").exists() else out / "final.pt"
+        model = out / "model.pt"
+        if best.exists():
+            shutil.copyfile(best, model)
+        return model
+
+    def _train_tabular(self, env, out: Path) -> Path:
+        from walker_ros.agents import tabular
+        from walker_ros.training import EPISODE_FIELDS, _CsvLog
+
+        out.mkdir(parents=True, exist_ok=True)
+        log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
+        step, start = 0, time.perf_counter()
+
+        def on_episode(info: dict) -> None:
+            nonlocal step
+            step += info["length"]
+            wall = time.perf_counter() - start
+            row = {
+                "episode": info["episode"],
+                "step": step,
+                "return": round(info["return"], 3),
+                "length": info["length"],
+                "outcome": "terminated" if info["terminated"] else "time_limit",
+                "wall_s": round(wall, 1),
+                "steps_per_s": round(step / max(wall, 1e-9), 1),
+            }
+            log.write(row)
+            self.publish_progress(row)
+
+        if self.algorithm == "qlearning":
+            config = tabular.QLearningConfig(episodes=self.episodes, seed=self.seed)
+            agent = tabular.train_qlearning(env, config, on_episode)
+        else:
+            config = tabular.MonteCarloConfig(episodes=self.episodes, seed=self.seed)
+            agent = tabular.train_monte_carlo(env, config, on_episode)
+        log.close()
+        model = out / "model.npz"
+        agent.save(model)
+        return model
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(TrainerNode, args, work=lambda node, stopped: node.train(stopped))
