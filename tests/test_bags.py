@@ -17,9 +17,11 @@ from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 
 from walker_ros import bag_cli, bags, cli, contract
+from walker_ros.evaluation import evaluate
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import KNOWN_TYPES, RecorderNode
 from walker_ros.nodes.sim import SimNode
+from walker_ros.policies import load_act
 from walker_ros.walker_env import make_env
 
 SEED = 3  # with the random policy (seed 0): episodes of 59 (fell), 95 (fell), 1600 (time limit)
@@ -125,7 +127,7 @@ def test_export_equals_gymnasium_with_the_recorded_actions(recording, tmp_path):
     assert target.name == "transitions.npz" and result.skipped == 0
     data = np.load(target, allow_pickle=False)
     for name in ("obs", "action", "reward", "next_obs", "terminated", "truncated"):
-        assert len(data[name]) == len(result) > 1000
+        assert len(data[name]) == len(result) > 200
 
     env = make_env()
     obs, _ = env.reset(seed=SEED)
@@ -173,22 +175,24 @@ def test_info_prints_what_ros2_bag_info_prints(recording):
 def test_episodes_and_the_cli(recording, tmp_path, capsys):
     out, _, _ = recording
     report = bags.episodes(out)
-    assert [(r.index, r.steps, r.outcome) for r in report.rows] == [
-        (0, 59, "fell"),
-        (1, 95, "fell"),
-        (2, 1600, "time_limit"),
-    ]
+    # The same policy and seed in the in-process env, by the same lockstep protocol.
+    expected = evaluate(load_act("random", seed=0), len(report.rows), seed=SEED)
+    assert [(r.steps, r.outcome) for r in report.rows] == list(
+        zip(expected.steps, expected.outcomes)
+    )
+    assert [r.index for r in report.rows] == list(range(len(report.rows)))
     assert all(r.seed == SEED for r in report.rows)
     assert cli.main(["bag", "episodes", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "3 episodes, 1754 steps" in text and "fell 2, time_limit 1" in text
+    assert f"{len(report.rows)} episodes, {sum(expected.steps)} steps" in text
 
     assert cli.main(["bag", "info", str(out)]) == 0
     assert "Topic information: " in capsys.readouterr().out
     assert cli.main(["bag", "plot", str(out), str(tmp_path / "run.png"), "--episode", "1"]) == 0
     assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert cli.main(["bag", "export", str(out), str(tmp_path / "t.npz")]) == 0
-    assert "1754 transitions, 3 episode ends" in capsys.readouterr().out
+    exported = f"{sum(expected.steps)} transitions, {len(report.rows)} episode ends"
+    assert exported in capsys.readouterr().out
 
 
 def test_user_errors_are_one_line(recording, tmp_path, capsys):
@@ -275,3 +279,28 @@ def test_writer_and_reindex_of_a_cut_off_mcap_file(tmp_path):
     with AnyReader([killed]) as reader:
         values = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()]
     assert values == [float(i) for i in range(600)]
+
+
+def test_reindex_of_a_sqlite3_bag_killed_mid_transaction(tmp_path):
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    float64 = store.types["std_msgs/msg/Float64"]
+    out = tmp_path / "cut"
+    writer = bags.BagWriter(out, storage="sqlite3").open()
+    connection = writer.add_topic("/reward", "std_msgs/msg/Float64")
+    for i in range(1000):
+        writer.write(
+            connection,
+            1000 + i,
+            bytes(store.serialize_cdr(float64(float(i)), "std_msgs/msg/Float64")),
+        )
+        if i == 599:
+            writer.flush()  # committed
+    writer._drain()  # the other 400 inserted, not committed: what a kill leaves behind
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    (killed / "killed.db3").write_bytes((out / "cut.db3").read_bytes())
+    writer.close()
+    info = bags.reindex(killed)
+    assert info.storage_id == "sqlite3" and info.count("/reward") == 600

@@ -16,10 +16,22 @@ def own_domain(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
 
 
-@pytest.mark.parametrize("policy, episodes", [("random", 3), ("td3", 1)])
-def test_through_ros_gives_the_same_returns(own_domain, policy, episodes):
-    local = evaluate(load_act(policy, seed=8), episodes, seed=8)  # as the CLI seeds both
-    through_ros = evaluate_through_ros(policy, None, episodes, seed=8)
+def leaning(obs):
+    """Deterministic and driven by the observation: falls within a few dozen steps."""
+    return np.clip(np.array([obs[0], -obs[4], obs[1], obs[9]]) * 8.0, -1.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    "make_act, episodes",
+    [
+        (lambda: load_act("random", seed=8), 3),
+        (lambda: leaning, 4),  # each step's action depends on that very observation
+        (lambda: load_act("td3"), 1),
+    ],
+)
+def test_through_ros_gives_the_same_returns(own_domain, make_act, episodes):
+    local = evaluate(make_act(), episodes, seed=8)
+    through_ros = evaluate_through_ros(make_act(), episodes, seed=8)
     assert through_ros.returns == local.returns
     assert through_ros.outcomes == local.outcomes
     assert through_ros.steps == local.steps

@@ -71,6 +71,7 @@ def gym_rollout(seed, actions, episodes):
         rewards.append(float(reward))
         if terminated or truncated:
             ends.append(len(rewards))
+            next(it)  # the answer to the last observation starts the next episode
             obs, _ = env.reset()
             observations.append(obs)
     return observations, rewards, ends

@@ -15,11 +15,11 @@ import struct
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 from itertools import pairwise
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from rosbags.interfaces import Connection, Qos
@@ -563,16 +563,21 @@ class Transitions:
     truncated: np.ndarray
     stamp: np.ndarray
     skipped: int = 0
-    arrays: tuple[str, ...] = field(
-        default=("obs", "action", "reward", "next_obs", "terminated", "truncated", "stamp"),
-        repr=False,
+    ARRAYS: ClassVar[tuple[str, ...]] = (
+        "obs",
+        "action",
+        "reward",
+        "next_obs",
+        "terminated",
+        "truncated",
+        "stamp",
     )
 
     def __len__(self) -> int:
         return len(self.reward)
 
     def save(self, out: str | Path) -> None:
-        np.savez(out, **{name: getattr(self, name) for name in self.arrays})
+        np.savez(out, **{name: getattr(self, name) for name in self.ARRAYS})
 
 
 MODES = ("lockstep", "realtime")
@@ -585,6 +590,7 @@ class _Observation:
     position: int  # in bag order
     latest: np.ndarray | None  # the last command before it (what realtime mode holds)
     reward: float | None = None  # None: a reset observation (or the first in the bag)
+    answer: np.ndarray | None = None  # lockstep: the first command after it
 
 
 def transitions(
@@ -598,12 +604,9 @@ def transitions(
     a stamp ends the episode there: fell/finished -> terminated, time_limit -> truncated,
     reset -> neither.
 
-    Actions, `mode` lockstep: the sim steps once per command, first come first served, so the
-    k-th command drives the k-th step. (Not "the command after each observation": the policy
-    also answers the terminal observation, and the sim has already reset, so that answer
-    drives the new episode's first step.) A command between an episode's end and the next
-    observation was rejected (auto_reset off) and drives nothing. Record from before the run
-    starts, or the pairing cannot be known. `mode` realtime: the sim holds the last command,
+    Actions, `mode` lockstep: every observation is answered by one command, the first after it
+    in bag order, and that command drives the step from it (the answer to an episode's last
+    observation starts the next episode instead). `mode` realtime: the sim holds the last command,
     so the action is the latest command before the observation (its command timeout, zero
     effort after silence, is not in the bag).
     """
@@ -626,9 +629,8 @@ def transitions(
     )
     pending: dict[int, dict[str, Any]] = {}
     observations: list[_Observation] = []
-    commands: list[tuple[int, np.ndarray]] = []  # (bag position, action) the sim stepped on
     ends: dict[int, str] = {}
-    last_done, latest, episode_over = -1, None, False
+    last_done, latest = -1, None
     topics = [*sensors, contract.COMMANDS, contract.REWARD, contract.EPISODE]
     with _Reader(path, namespace) as reader:
         for position, (topic, _, msg) in enumerate(reader.messages(topics)):
@@ -646,39 +648,26 @@ def transitions(
                     )
                     obs = contract.to_observation(msgs)
                     observations.append(_Observation(t, obs, position, latest))
-                    last_done, episode_over = t, False
+                    last_done = t
             elif topic == contract.COMMANDS:
                 try:
                     action = contract.effort_to_action(msg.data)[0]
                 except contract.CommandError:
                     continue  # the sim rejected it too
                 latest = action
-                if not episode_over:
-                    commands.append((position, action))
+                if observations and observations[-1].answer is None:
+                    observations[-1].answer = action
             elif topic == contract.REWARD:
                 if observations and observations[-1].reward is None:
                     observations[-1].reward = float(msg.data)
             else:
                 ends[contract.stamp_ns(msg.header.stamp)] = contract.episode_summary(msg).outcome
-                episode_over = True
-
-    steps = [o for o in observations if o.reward is not None]
-    if mode == "lockstep":
-        actions = {id(o): a for o, (_, a) in zip(steps, commands)}
-        late = [o.stamp for o, (p, _) in zip(steps, commands) if p > o.position]
-        if late or len(commands) < len(steps):
-            raise BagError(
-                f"{path}: commands and steps do not line up in lockstep order (the recording "
-                "started after the run did?); --mode realtime pairs the latest command instead"
-            )
-    else:
-        actions = {id(o): o.latest for o in steps}
 
     rows, skipped = [], 0
     for before, after in pairwise(observations):
         if after.reward is None:
             continue  # a reset: no transition leads to it
-        action = actions.get(id(after))
+        action = before.answer if mode == "lockstep" else after.latest
         if after.stamp - before.stamp != STEP_NS or action is None:
             skipped += 1
             continue
@@ -740,6 +729,7 @@ def plot(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     from walker_ros import contract
 
@@ -776,6 +766,7 @@ def plot(
             zorder=3,
         )
     top.set(xlabel="episode", ylabel="return", title=f"Returns ({report.namespace or '/'})")
+    top.xaxis.set_major_locator(MaxNLocator(integer=True))
     top.legend()
     seconds = (np.array(stamps, dtype=np.int64) - row.start_ns) / 1e9
     angles = np.array(positions).reshape(-1, len(contract.JOINT_NAMES))

@@ -74,6 +74,7 @@ def evaluate(
             step = sim.step(action)
             total += step.reward
             n += 1
+        act(sensed(step))  # a policy node answers the last observation too (its RNG moves on)
         result.add(total, step.outcome, n)
         if on_episode is not None:
             on_episode(index, total, step.outcome)
@@ -82,8 +83,7 @@ def evaluate(
 
 
 def evaluate_through_ros(
-    policy: str,
-    model: str | None,
+    act: Act,
     episodes: int,
     seed: int,
     hardcore: bool = False,
@@ -115,9 +115,8 @@ def evaluate_through_ros(
                 on_episode(summary.index, summary.episode_return, summary.outcome)
 
     try:
-        act = load_act(policy, model, seed)
         policy_node = PolicyNode(
-            f"{policy}_policy", lambda node: act, context=context, namespace=namespace
+            "evaluated_policy", lambda node: act, context=context, namespace=namespace
         )
         nodes.append(policy_node)
         policy_node.create_subscription(
@@ -165,13 +164,9 @@ def main(args: argparse.Namespace) -> int:
         bar.update()
 
     try:
-        if args.through_ros:
-            result = evaluate_through_ros(
-                args.policy, args.model, args.episodes, args.seed, args.hardcore, on_episode
-            )
-        else:
-            act = load_act(args.policy, args.model, args.seed)
-            result = evaluate(act, args.episodes, args.seed, args.hardcore, on_episode)
+        act = load_act(args.policy, args.model, args.seed)
+        run = evaluate_through_ros if args.through_ros else evaluate
+        result = run(act, args.episodes, args.seed, args.hardcore, on_episode)
     except ModelError as err:
         bar.close()
         print(f"error: {err}", file=sys.stderr)

@@ -29,7 +29,6 @@ from visualization_msgs.msg import MarkerArray
 from walker_ros import bags, contract
 from walker_ros.nodes.spin import StartupError, run
 
-TRAINER_PROGRESS = "trainer/progress"  # recorded when a trainer publishes it (any type)
 # The contract's topics: subscribed at once, so not even the sim's first observation is lost.
 KNOWN_TYPES = {
     contract.JOINT_STATES: JointState,
@@ -44,9 +43,10 @@ KNOWN_TYPES = {
     contract.COMMANDS: Float64MultiArray,
     contract.MARKERS: MarkerArray,
     contract.CAMERA: Image,
+    contract.TRAINER_PROGRESS: DiagnosticArray,
 }
-DEFAULT_TOPICS = [*KNOWN_TYPES, TRAINER_PROGRESS]
-DEPTH = 1000  # a lockstep burst is 10 messages a step: a slow disk must not drop any
+DEFAULT_TOPICS = list(KNOWN_TYPES)
+DEPTH = 1000  # per topic: a lockstep burst while the disk is slow must not drop any
 DISCOVERY_PERIOD = 0.5  # s, looking for topics not seen yet
 FLUSH_PERIOD = 1.0  # s: at most this much is lost to a SIGKILL (then `walker-ros bag reindex`)
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)

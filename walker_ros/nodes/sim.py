@@ -153,7 +153,9 @@ class SimNode(Node):
             self.publish_episode(step.outcome)
             self.episode_over = True
         self.publish_step(step, with_reward=True)
-        if step.done and self.get_parameter("auto_reset").value:
+        # Lockstep answers every observation with one command, the last one included: that
+        # answer starts the next episode (so no command is ever applied to the wrong one).
+        if step.done and self.mode == "realtime" and self.get_parameter("auto_reset").value:
             self.reset_episode()
 
     def advance_clock(self) -> None:
@@ -216,7 +218,10 @@ class SimNode(Node):
                 throttle_duration_sec=5.0,
             )
         if self.mode == "lockstep":
-            self.physics_step(action)
+            if self.episode_over and self.get_parameter("auto_reset").value:
+                self.reset_episode()
+            else:
+                self.physics_step(action)
         else:
             self.last_action = action
             self.last_command_time = time.monotonic()
