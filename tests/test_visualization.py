@@ -286,7 +286,15 @@ def test_plot_without_evaluations_still_draws(tmp_path):
     assert (tmp_path / "p.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize("missing", ["dir", "episodes.csv", "evals.csv"])
+def test_plot_without_evaluations_draws_the_training_curve(tmp_path):
+    """A tabular run logs no evaluations: its curve is still a figure (the paper's 5 and 6)."""
+    write_run(tmp_path / "run")
+    (tmp_path / "run" / "evals.csv").unlink()
+    assert cli.main(["plot", str(tmp_path / "run"), str(tmp_path / "p.png")]) == 0
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("missing", ["dir", "episodes.csv"])
 def test_plot_missing_input_is_one_line_error(tmp_path, capsys, missing):
     run = tmp_path / "run"
     if missing != "dir":

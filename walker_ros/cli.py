@@ -14,6 +14,7 @@ TOOLS = {
     "evaluate": "walker_ros.evaluation",
     "plot": "walker_ros.plot_cli",
     "bag": "walker_ros.bag_cli",
+    "reproduce": "walker_ros.reproduce",
 }
 
 

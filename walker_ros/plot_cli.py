@@ -94,7 +94,9 @@ def read_run(train_dir: Path) -> Curves:
     rows = _read_csv(train_dir / "episodes.csv", ("episode", "step", "return", "outcome"))
     if not rows:
         raise PlotError(f"{train_dir / 'episodes.csv'} has no episodes yet")
-    evals = _read_csv(train_dir / "evals.csv", ("step", "episode", "mean", "min", "max"))
+    evals = []  # tabular runs have no evaluations during training
+    if (train_dir / "evals.csv").exists():
+        evals = _read_csv(train_dir / "evals.csv", ("step", "episode", "mean", "min", "max"))
     return Curves(
         episode=np.array([float(r["episode"]) for r in rows]),
         step=np.array([float(r["step"]) for r in rows]),

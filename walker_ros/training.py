@@ -192,6 +192,60 @@ def train_td3(
     return agent
 
 
+def train_tabular(
+    algorithm: str,
+    env: gym.Env,
+    episodes: int,
+    seed: int,
+    out_dir: str | Path,
+    on_episode: Callable[[dict], None] | None = None,
+) -> Path:
+    """Q-learning ('qlearning') or Monte Carlo ('mc') with the default settings, logged to
+    OUT/episodes.csv like TD3; the table goes to OUT/model.npz. Returns the model path."""
+    from walker_ros.agents import tabular
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
+    step, start = 0, time.perf_counter()
+
+    def log_episode(info: dict) -> None:
+        nonlocal step
+        step += info["length"]
+        wall = time.perf_counter() - start
+        row = {
+            "episode": info["episode"],
+            "step": step,
+            "return": round(info["return"], 3),
+            "length": info["length"],
+            # Training episodes are capped (tabular max_episode_steps): a cap is a time limit.
+            "outcome": "fell"
+            if info["fell"]
+            else "finished"
+            if info["terminated"]
+            else "time_limit",
+            "wall_s": round(wall, 1),
+            "steps_per_s": round(step / max(wall, 1e-9), 1),
+        }
+        log.write(row)
+        if on_episode is not None:
+            on_episode(row)
+
+    if algorithm == "qlearning":
+        config = tabular.QLearningConfig(episodes=episodes, seed=seed)
+        agent = tabular.train_qlearning(env, config, log_episode)
+    elif algorithm == "mc":
+        config = tabular.MonteCarloConfig(episodes=episodes, seed=seed)
+        agent = tabular.train_monte_carlo(env, config, log_episode)
+    else:
+        raise ValueError(f"unknown tabular algorithm {algorithm!r}")
+    log.close()
+    (out / "config.json").write_text(json.dumps({algorithm: dataclasses.asdict(config)}, indent=2))
+    model = out / "model.npz"
+    agent.save(model)
+    return model
+
+
 def _read_csv(path: Path) -> list[dict]:
     if not path.exists():
         return []

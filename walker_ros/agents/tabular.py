@@ -401,6 +401,7 @@ def train_qlearning(
                     "length": length,
                     "epsilon": epsilon,
                     "terminated": bool(terminated),
+                    "fell": bool(terminated) and float(reward) == -100.0,
                 }
             )
     return agent
@@ -447,6 +448,7 @@ def train_monte_carlo(
                     "length": len(rewards),
                     "epsilon": epsilon,
                     "terminated": bool(terminated),
+                    "fell": bool(terminated) and float(reward) == -100.0,
                 }
             )
     return agent

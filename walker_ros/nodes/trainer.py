@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shutil
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -122,39 +121,11 @@ class TrainerNode(Node):
         return model
 
     def _train_tabular(self, env, out: Path) -> Path:
-        from walker_ros.agents import tabular
-        from walker_ros.training import EPISODE_FIELDS, _CsvLog
+        from walker_ros.training import train_tabular
 
-        out.mkdir(parents=True, exist_ok=True)
-        log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
-        step, start = 0, time.perf_counter()
-
-        def on_episode(info: dict) -> None:
-            nonlocal step
-            step += info["length"]
-            wall = time.perf_counter() - start
-            row = {
-                "episode": info["episode"],
-                "step": step,
-                "return": round(info["return"], 3),
-                "length": info["length"],
-                "outcome": "terminated" if info["terminated"] else "time_limit",
-                "wall_s": round(wall, 1),
-                "steps_per_s": round(step / max(wall, 1e-9), 1),
-            }
-            log.write(row)
-            self.publish_progress(row)
-
-        if self.algorithm == "qlearning":
-            config = tabular.QLearningConfig(episodes=self.episodes, seed=self.seed)
-            agent = tabular.train_qlearning(env, config, on_episode)
-        else:
-            config = tabular.MonteCarloConfig(episodes=self.episodes, seed=self.seed)
-            agent = tabular.train_monte_carlo(env, config, on_episode)
-        log.close()
-        model = out / "model.npz"
-        agent.save(model)
-        return model
+        return train_tabular(
+            self.algorithm, env, self.episodes, self.seed, out, self.publish_progress
+        )
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,127 @@
+"""`walker-ros reproduce`: the seed paper's experiments, rerun, beside the paper's tables.
+
+Random control, Monte Carlo and Q-learning are rerun from scratch (sizes are flags; the
+defaults are the paper's 1000 episodes); TD3 is the shipped model evaluated as the paper did
+(25 episodes), plus its training run's record when given. Learning curves go to PNGs like the
+paper's figures 5-8.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from walker_ros.evaluation import evaluate
+from walker_ros.models import default_model
+from walker_ros.plot_cli import PlotError, plot, read_run
+from walker_ros.policies import load_act
+from walker_ros.training import train_tabular
+from walker_ros.walker_env import make_env
+
+# Seed paper, tables 1-5 (mean and max return).
+PAPER = {
+    "random": (-102.9248, -0.3012, "1000 random episodes"),
+    "mc": (-97.9856, -0.3238, "1000 episodes"),
+    "qlearning": (-79.1221, 0.1280, "1000 episodes"),
+    "td3": (130.91474, 277.41269438128, "25 episodes after 610 training episodes"),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="runs/reproduce", help="folder for CSVs, models, PNGs")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=1000,
+        help="random-control and tabular training episodes (paper: 1000)",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=100,
+        help="greedy episodes to evaluate each tabular learner (default: 100)",
+    )
+    parser.add_argument(
+        "--td3-episodes",
+        type=int,
+        default=25,
+        help="episodes to evaluate the shipped TD3 model (paper: 25)",
+    )
+    parser.add_argument(
+        "--td3-run",
+        type=Path,
+        default=None,
+        help="a TD3 training folder (episodes.csv, evals.csv) to plot",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of every experiment")
+
+
+def _row(name: str, ours: str, paper_key: str) -> str:
+    mean, best, what = PAPER[paper_key]
+    return f"{name:<34} {mean:>9.2f} {best:>8.2f}   {ours}   (paper: {what})"
+
+
+def main(args: argparse.Namespace) -> int:
+    """Rerun the paper's experiments and print its tables beside ours."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict] = {}
+
+    def progress(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    progress(f"random control: {args.episodes} episodes")
+    results["random"] = evaluate(
+        load_act("random", seed=args.seed), args.episodes, args.seed
+    ).summary()
+    for key, name in (("mc", "Monte Carlo"), ("qlearning", "Q-learning")):
+        progress(f"{name}: training {args.episodes} episodes")
+        model = train_tabular(key, make_env(), args.episodes, args.seed, out / key)
+        progress(f"{name}: evaluating {args.eval_episodes} greedy episodes")
+        results[key] = evaluate(load_act(key, model), args.eval_episodes, args.seed).summary()
+        results[key]["training"] = _training_summary(out / key)
+        _plot(out / key, out / f"{key}.png", f"{name}: training episodes")
+    progress(f"TD3: evaluating the shipped model over {args.td3_episodes} episodes")
+    results["td3"] = evaluate(
+        load_act("td3", default_model("td3")), args.td3_episodes, args.seed
+    ).summary()
+    if args.td3_run is not None:
+        _plot(args.td3_run, out / "td3.png", "TD3: training episodes and evaluations")
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+
+    print(f"{'experiment':<34} {'paper':>9} {'max':>8}   walker_ros mean, max (fall rate)")
+    for key, name in (
+        ("random", "Random control"),
+        ("mc", "Monte Carlo (greedy)"),
+        ("qlearning", "Q-learning (greedy)"),
+        ("td3", "TD3 (shipped model)"),
+    ):
+        r = results[key]
+        ours = f"{r['mean']:9.2f} {r['max']:8.2f} ({r['fall_rate']:.0%}, {r['episodes']} ep)"
+        print(_row(name, ours, key))
+    for key, name in (
+        ("mc", "Monte Carlo (training episodes)"),
+        ("qlearning", "Q-learning (training episodes)"),
+    ):
+        t = results[key]["training"]
+        print(_row(name, f"{t['mean']:9.2f} {t['max']:8.2f} ({t['episodes']} ep)", key))
+    print(f"results: {out / 'results.json'}; curves: {out}/*.png")
+    return 0
+
+
+def _training_summary(run: Path) -> dict:
+    curves = read_run(run)
+    return {
+        "mean": float(curves.score.mean()),
+        "max": float(curves.score.max()),
+        "episodes": len(curves.score),
+    }
+
+
+def _plot(run: Path, png: Path, title: str) -> None:
+    try:
+        plot(read_run(run), png, title=title)
+    except PlotError as err:
+        print(f"warning: no plot for {run}: {err}", file=sys.stderr)
