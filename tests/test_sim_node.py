@@ -171,6 +171,7 @@ def test_without_auto_reset_the_sim_waits_for_reset(ros):
     steps = sim.physics_steps
     ros.spin_for(0.3)
     assert sim.physics_steps == steps and sim.episode_over
+    assert sim.rejected_commands >= 1  # the answer to the last observation, not applied
 
 
 @pytest.mark.parametrize("policy_first", [True, False])

@@ -137,12 +137,7 @@ class SimNode(Node):
 
     def physics_step(self, action: np.ndarray) -> None:
         if self.episode_over:
-            self.rejected_commands += 1
-            self.get_logger().warning(
-                "episode over and auto_reset is off: call the reset service",
-                throttle_duration_sec=5.0,
-            )
-            return
+            return  # auto_reset is off: waiting for the reset service
         step = self.sim.step(action)
         self.episode_steps += 1
         self.episode_return += step.reward
@@ -218,10 +213,16 @@ class SimNode(Node):
                 throttle_duration_sec=5.0,
             )
         if self.mode == "lockstep":
-            if self.episode_over and self.get_parameter("auto_reset").value:
+            if not self.episode_over:
+                self.physics_step(action)
+            elif self.get_parameter("auto_reset").value:
                 self.reset_episode()
             else:
-                self.physics_step(action)
+                self.rejected_commands += 1
+                self.get_logger().warning(
+                    "episode over and auto_reset is off: call the reset service",
+                    throttle_duration_sec=5.0,
+                )
         else:
             self.last_action = action
             self.last_command_time = time.monotonic()
