@@ -3,6 +3,7 @@ readers, exports to exactly the transitions Gymnasium computes, and the tools re
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from collections import Counter
 from pathlib import Path
@@ -12,11 +13,12 @@ import pytest
 from conftest import RosHarness
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from PIL import Image
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 
-from walker_ros import bag_cli, bags, cli, contract
+from walker_ros import bag_cli, bags, cli, contract, render
 from walker_ros.evaluation import evaluate
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import KNOWN_TYPES, RecorderNode
@@ -24,7 +26,7 @@ from walker_ros.nodes.sim import SimNode
 from walker_ros.policies import load_act
 from walker_ros.walker_env import make_env
 
-SEED = 3  # with the random policy (seed 0): episodes of 59 (fell), 95 (fell), 1600 (time limit)
+SEED = 3  # the sim seed of the recorded runs (the random policy has its own seed 0)
 EPISODES = 3
 
 
@@ -51,8 +53,17 @@ class StoppableDriver(PolicyNode):
             super().on_observation(t, msgs)
 
 
-def record_run(ros: RosHarness, out: Path, episodes: int, seed: int = SEED, **params):
-    """Recorder first (so nothing is missed), then policy and sim; stop after `episodes`."""
+def record_run(
+    ros: RosHarness,
+    out: Path,
+    episodes: int,
+    seed: int = SEED,
+    sim_params: dict | None = None,
+    on_sim=None,
+    **params,
+):
+    """Recorder first (so nothing is missed), then policy and sim; stop after `episodes`.
+    `params` go to the recorder, `sim_params` to the sim, `on_sim(sim)` runs once it is up."""
     overrides = [Parameter("output", value=str(out))]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
     recorder = ros.add(RecorderNode, parameter_overrides=overrides)
@@ -64,8 +75,11 @@ def record_run(ros: RosHarness, out: Path, episodes: int, seed: int = SEED, **pa
             Parameter("mode", value="lockstep"),
             Parameter("seed", value=seed),
             Parameter("resend_period", value=1000.0),  # no resends: counts stay exact
+            *(Parameter(k, value=v) for k, v in (sim_params or {}).items()),
         ],
     )
+    if on_sim is not None:
+        on_sim(sim)
     assert ros.spin_until(lambda: sim.episode_index >= episodes, timeout=45)
     driver.stopped = True
     steps = -1
@@ -198,12 +212,16 @@ def test_episodes_and_the_cli(recording, tmp_path, capsys):
 def test_user_errors_are_one_line(recording, tmp_path, capsys):
     out, _, _ = recording
     (tmp_path / "t.npz").write_bytes(b"")
+    (tmp_path / "t.npz.gif").write_bytes(b"")
     for argv in (
         ["bag", "info", str(tmp_path / "missing")],
         ["bag", "episodes", str(tmp_path)],  # a folder, but no bag
         ["bag", "export", str(out), str(tmp_path / "t.npz")],  # output exists
         ["bag", "plot", str(out), str(tmp_path / "p.png"), "--episode", "9"],
         ["bag", "reindex", str(out)],  # has its metadata
+        ["bag", "render", str(out), str(tmp_path / "r.gif"), "--episode", "9"],
+        ["bag", "render", str(out), str(tmp_path / "t.npz")],  # t.npz.gif exists
+        ["bag", "render", str(out), str(tmp_path / "e.gif"), "--every", "0"],
     ):
         assert cli.main(argv) == 1, argv
         err = capsys.readouterr().err
@@ -304,3 +322,86 @@ def test_reindex_of_a_sqlite3_bag_killed_mid_transaction(tmp_path):
     writer.close()
     info = bags.reindex(killed)
     assert info.storage_id == "sqlite3" and info.count("/reward") == 600
+
+
+# Render
+
+
+def gif_frames(path: Path) -> int:
+    with Image.open(path) as gif:
+        return gif.n_frames
+
+
+def episode_data(out: Path, row: bags.EpisodeRow) -> tuple[np.ndarray, np.ndarray]:
+    result = bags.transitions(out)
+    steps = (result.stamp > row.start_ns) & (result.stamp <= row.end_ns)
+    return result.action[steps], result.reward[steps]
+
+
+def test_render_gifs_of_recorded_episodes(recording, tmp_path, capsys):
+    out, _, _ = recording
+    rows = bags.episodes(out).rows
+    target = tmp_path / "e0.gif"
+    frames = bags.render_bag_episode(out, target)
+    assert frames == render.frame_count(rows[0].steps, 2) == gif_frames(target)
+    with Image.open(target) as gif:
+        assert gif.size == (300, 200) and gif.info["duration"] == 40
+    # Episode 0 is what render_episode draws of its actions from reset(seed=seed).
+    actions, _ = episode_data(out, rows[0])
+    render.render_episode(actions, rows[0].seed, out_path=tmp_path / "direct.gif")
+    assert target.read_bytes() == (tmp_path / "direct.gif").read_bytes()
+
+    # Episode 1 continues the env of episode 0: its actions alone, from a fresh
+    # reset(seed=seed), give other rewards, so the replay has to play episode 0 first.
+    actions, recorded = episode_data(out, rows[1])
+    env = make_env()
+    env.reset(seed=rows[1].seed)
+    fresh, _, _ = render.play(env, actions)
+    env.close()
+    n = min(len(fresh), len(recorded))
+    assert np.abs(np.array(fresh[:n]) - recorded[:n]).max() > 1e-3
+    argv = ["bag", "render", str(out), str(tmp_path / "e1"), "--episode", "1", "--every", "3"]
+    assert cli.main([*argv, "--scale", "0.25"]) == 0
+    expected = render.frame_count(rows[1].steps, 3)
+    assert capsys.readouterr().out == f"episode 1: {expected} frames -> {tmp_path / 'e1.gif'}\n"
+    with Image.open(tmp_path / "e1.gif") as gif:
+        assert gif.n_frames == expected and gif.size == (150, 100)
+    assert cli.main([*argv, "--overwrite"]) == 0
+    assert gif_frames(tmp_path / "e1.gif") == expected
+
+
+def test_render_refuses_a_replay_that_differs_from_the_bag(recording, tmp_path, monkeypatch):
+    out, _, _ = recording
+    report = bags.episodes(out)
+    result = bags.transitions(out)
+    result.action[10] = -result.action[10]  # step 11 of episode 0 took another action
+    monkeypatch.setattr(bags, "transitions", lambda *args: result)
+    with pytest.raises(bags.BagError, match=r"^episode 0 of .* does not replay: step \d+ gives"):
+        bags.render_bag_episode(out, tmp_path / "e1.gif", episode=1)
+    monkeypatch.undo()
+
+    other_seed = [dataclasses.replace(r, seed=r.seed + 1) for r in report.rows]
+    moved = bags.EpisodeReport(report.namespace, tuple(other_seed))
+    monkeypatch.setattr(bags, "episodes", lambda *args: moved)
+    with pytest.raises(bags.BagError, match="since the sim was seeded"):
+        bags.render_bag_episode(out, tmp_path / "e0.gif")
+    assert not (tmp_path / "e0.gif").exists() and not (tmp_path / "e1.gif").exists()
+
+
+def test_render_finds_hardcore_and_reseeds_the_bag_does_not_show(ros, tmp_path):
+    """Setting the seed to its own value reseeds (a fresh hardcore world) at the next reset."""
+    out = tmp_path / "hard"
+    record_run(
+        ros,
+        out,
+        episodes=2,
+        sim_params={"hardcore": True},
+        on_sim=lambda sim: sim.set_parameters([Parameter("seed", value=SEED)]),
+    )
+    rows = bags.episodes(out).rows
+    assert [r.seed for r in rows[:2]] == [SEED, SEED]
+    frames = bags.render_bag_episode(out, tmp_path / "e1.gif", episode=1)
+    assert frames == render.frame_count(rows[1].steps) == gif_frames(tmp_path / "e1.gif")
+    actions, _ = episode_data(out, rows[1])
+    render.render_episode(actions, SEED, hardcore=True, out_path=tmp_path / "direct.gif")
+    assert (tmp_path / "e1.gif").read_bytes() == (tmp_path / "direct.gif").read_bytes()

@@ -1,4 +1,4 @@
-"""Inspect, export, plot and repair walker bags (rosbag2 folders; no ROS graph needed)."""
+"""Inspect, export, plot, render and repair walker bags (rosbag2 folders; no ROS graph needed)."""
 
 from __future__ import annotations
 
@@ -43,6 +43,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     plot.add_argument("--overwrite", action="store_true", help="replace OUT.png if it exists")
 
+    render = verbs.add_parser(
+        "render",
+        help="one episode replayed through the env's renderer into an animated GIF "
+        "(GIF only: no video encoder is installed for mp4)",
+        description="Replay an episode's recorded actions in a fresh env (every episode before "
+        "it since the sim was seeded first) and draw it with the env's own renderer. Writes "
+        "an animated GIF; there is no mp4, since no video encoder (ffmpeg, imageio, av) is "
+        "installed. Fails if the replayed rewards differ from the recorded ones.",
+    )
+    render.add_argument("path", metavar="PATH", help="bag folder")
+    render.add_argument(
+        "out", metavar="OUT.gif", help="output animation (.gif is added if missing)"
+    )
+    render.add_argument(
+        "--episode", type=int, default=0, metavar="N", help="episode index (default: 0)"
+    )
+    render.add_argument(
+        "--every",
+        type=int,
+        default=2,
+        metavar="K",
+        help="a frame every K steps, each shown K/50 s (default: 2)",
+    )
+    render.add_argument(
+        "--scale",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="frame size as a fraction of the env's 600x400 (default: 0.5)",
+    )
+    render.add_argument("--namespace", default=None, help=NAMESPACE_HELP)
+    render.add_argument(
+        "--mode",
+        choices=bags.MODES,
+        default="lockstep",
+        help="how the sim ran: lockstep (one step per command) or realtime (held commands)",
+    )
+    render.add_argument("--overwrite", action="store_true", help="replace OUT.gif if it exists")
+
     reindex = verbs.add_parser(
         "reindex", help="rebuild metadata.yaml of a bag whose recorder was killed"
     )
@@ -67,6 +106,19 @@ def main(args: argparse.Namespace) -> int:
         elif args.bag_verb == "plot":
             target = bags.plot(args.path, args.out, args.episode, args.namespace, args.overwrite)
             print(f"plot -> {target}")
+        elif args.bag_verb == "render":
+            frames = bags.render_bag_episode(
+                args.path,
+                args.out,
+                args.episode,
+                args.every,
+                args.scale,
+                args.namespace,
+                args.mode,
+                args.overwrite,
+            )
+            target = bags.with_suffix(args.out, ".gif")
+            print(f"episode {args.episode}: {frames} frames -> {target}")
         else:
             result = bags.reindex(args.path)
             print(f"reindexed {result.path}: {result.messages} messages")

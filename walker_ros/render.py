@@ -44,28 +44,59 @@ def render_episode(
     shown for `every / fps` s: `fps=50` plays in real time. `scale` shrinks the env's 600x400
     frames (0.5: 300x200), which keeps the file small and the encoding quick.
     """
+    check_options(fps, every, scale)
+    env = make_env(hardcore, render_mode="rgb_array")
+    try:
+        env.reset(seed=seed)
+        frames: list[Image.Image] = []
+        play(env, actions, every, scale, frames)
+    finally:
+        env.close()
+    save_gif(frames, out_path, every, fps)
+    return len(frames)
+
+
+def check_options(fps: float, every: int, scale: float) -> None:
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
     if not fps > 0 or not 0 < scale <= 1:
         raise ValueError(f"need fps > 0 and 0 < scale <= 1, got fps={fps}, scale={scale}")
-    env = make_env(hardcore, render_mode="rgb_array")
-    try:
-        env.reset(seed=seed)
-        frames = [_frame(env, scale, 0, 0.0)]
-        steps, total, done = 0, 0.0, False
-        for action in actions:
-            _, reward, terminated, truncated, _ = env.step(np.asarray(action, dtype=np.float32))
-            steps += 1
-            total += float(reward)
-            done = terminated or truncated
-            if steps % every == 0 or done:
-                frames.append(_frame(env, scale, steps, total))
-            if done:
-                break
-        if steps % every and not done:
-            frames.append(_frame(env, scale, steps, total))
-    finally:
-        env.close()
+
+
+def play(
+    env,
+    actions: Iterable[np.ndarray],
+    every: int = 2,
+    scale: float = 0.5,
+    frames: list[Image.Image] | None = None,
+) -> tuple[list[float], bool, bool]:
+    """Step `actions` in `env` (just reset) until its episode ends or they run out: the rewards,
+    terminated and truncated. With a `frames` list (and an env made with render_mode
+    "rgb_array"), the frames `render_episode` draws are appended to it; drawing does not change
+    the physics."""
+    capture = frames is not None
+    if capture:
+        frames.append(_frame(env, scale, 0, 0.0))
+    rewards: list[float] = []
+    total, terminated, truncated = 0.0, False, False
+    for action in actions:
+        _, reward, terminated, truncated, _ = env.step(np.asarray(action, dtype=np.float32))
+        rewards.append(float(reward))
+        total += float(reward)
+        done = terminated or truncated
+        if capture and (len(rewards) % every == 0 or done):
+            frames.append(_frame(env, scale, len(rewards), total))
+        if done:
+            break
+    if capture and len(rewards) % every and not (terminated or truncated):
+        frames.append(_frame(env, scale, len(rewards), total))
+    return rewards, bool(terminated), bool(truncated)
+
+
+def save_gif(
+    frames: list[Image.Image], out_path: str | os.PathLike, every: int = 2, fps: float = FPS
+) -> Path:
+    """An animated GIF of `frames` (from `play`), each shown for `every / fps` s."""
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     frames[0].save(
@@ -75,7 +106,7 @@ def render_episode(
         duration=round(1000 * every / fps),
         loop=0,
     )
-    return len(frames)
+    return out
 
 
 def record_episode(act: Act, seed: int, hardcore: bool = False) -> tuple[list[np.ndarray], float]:
