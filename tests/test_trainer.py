@@ -3,6 +3,7 @@
 import csv
 import threading
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -119,3 +120,13 @@ def make_obs():
     from walker_ros.walker_env import make_env
 
     return make_env().reset(seed=0)[0]
+
+
+def test_checkpoint_size_follows_the_buffer_not_its_capacity(tmp_path):
+    from walker_ros.agents.td3 import TD3Config, save_tensors
+
+    agent = TD3(24, 4, TD3Config(buffer_size=200_000))
+    for _ in range(10):
+        agent.buffer.add(np.zeros(24), np.zeros(4), 0.0, np.zeros(24), False)
+    save_tensors(agent.training_state(), tmp_path / "c.pt")
+    assert (tmp_path / "c.pt").stat().st_size < 5_000_000  # the full buffer would be ~43 MB

@@ -116,13 +116,13 @@ class ReplayBuffer:
         )
 
     def state_dict(self) -> dict:
-        n = self.size
+        n = self.size  # clone: torch.save of a slice writes the whole preallocated storage
         return {
-            "obs": self.obs[:n],
-            "actions": self.actions[:n],
-            "rewards": self.rewards[:n],
-            "next_obs": self.next_obs[:n],
-            "terminated": self.terminated[:n],
+            "obs": self.obs[:n].clone(),
+            "actions": self.actions[:n].clone(),
+            "rewards": self.rewards[:n].clone(),
+            "next_obs": self.next_obs[:n].clone(),
+            "terminated": self.terminated[:n].clone(),
             "pos": torch.tensor(self.pos),
         }
 

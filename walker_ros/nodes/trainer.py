@@ -88,7 +88,10 @@ class TrainerNode(Node):
         finally:
             for env in envs:
                 env.close()
-        self.get_logger().info(f"model written to {model}")
+        if model.exists():
+            self.get_logger().info(f"model written to {model}")
+        else:
+            self.get_logger().warning("stopped before the first evaluation: no model yet")
         return model
 
     def _train_td3(self, envs: list, out: Path, stopped: Callable[[], bool]) -> Path:
