@@ -87,6 +87,17 @@ def stamp_ns(t: Time) -> int:
     return t.sec * 1_000_000_000 + t.nanosec
 
 
+# The six per-step messages an observation is rebuilt from: (field, type, topic).
+SENSOR_TOPICS = (
+    ("joint_states", JointState, JOINT_STATES),
+    ("imu", Imu, IMU),
+    ("twist", TwistStamped, TWIST),
+    ("scan", LaserScan, SCAN),
+    ("contact_1", Range, CONTACTS[0]),
+    ("contact_2", Range, CONTACTS[1]),
+)
+
+
 @dataclass
 class SensorMessages:
     """The six per-step messages an observation is rebuilt from."""

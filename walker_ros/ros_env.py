@@ -18,19 +18,17 @@ import gymnasium as gym
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import Executor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState, LaserScan, Range
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from walker_ros import contract
-from walker_ros.nodes.policy import StampSync
+from walker_ros.nodes.policy import StampSync, subscribe_sensors
 from walker_ros.walker_env import FALL_REWARD, make_env
 
 
@@ -72,19 +70,8 @@ class RosWalkerEnv(gym.Env):
         self.rewards: collections.deque[float] = collections.deque()
         self.outcomes: dict[int, str] = {}
         self.sync = StampSync(lambda t, msgs: self.observations.append((t, msgs)))
-        topics = (
-            (JointState, contract.JOINT_STATES),
-            (Imu, contract.IMU),
-            (TwistStamped, contract.TWIST),
-            (LaserScan, contract.SCAN),
-            (Range, contract.CONTACTS[0]),
-            (Range, contract.CONTACTS[1]),
-        )
+        subscribe_sensors(self.node, self.sync)
         qos = contract.STEP_QOS
-        for field, (msg_type, topic) in zip(StampSync.FIELDS, topics):
-            self.node.create_subscription(
-                msg_type, topic, lambda msg, f=field: self.sync.add(f, msg), qos
-            )
         self.node.create_subscription(
             Float64, contract.REWARD, lambda m: self.rewards.append(m.data), qos
         )

@@ -5,10 +5,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from geometry_msgs.msg import TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState, LaserScan, Range
 from std_msgs.msg import Float64MultiArray
 
 from walker_ros import contract
@@ -23,7 +21,7 @@ STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 class StampSync:
     """Exact-time synchroniser: calls back once all topics of one stamp have arrived."""
 
-    FIELDS = ("joint_states", "imu", "twist", "scan", "contact_1", "contact_2")
+    FIELDS = tuple(field for field, _, _ in contract.SENSOR_TOPICS)
 
     def __init__(self, callback: Callable[[int, contract.SensorMessages], None], keep: int = 32):
         self.callback = callback
@@ -51,6 +49,14 @@ class StampSync:
             del self.pending[min(self.pending)]
 
 
+def subscribe_sensors(node: Node, sync: StampSync) -> None:
+    """Feed the six sensor topics of the contract into `sync`."""
+    for field, msg_type, topic in contract.SENSOR_TOPICS:
+        node.create_subscription(
+            msg_type, topic, lambda msg, f=field: sync.add(f, msg), contract.STEP_QOS
+        )
+
+
 class PolicyNode(Node):
     """Rebuilds the observation with the shared contract and commands `act(obs)`."""
 
@@ -63,19 +69,7 @@ class PolicyNode(Node):
             Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS
         )
         self.sync = StampSync(self.on_observation)
-        qos = contract.STEP_QOS
-        topics = (
-            (JointState, contract.JOINT_STATES),
-            (Imu, contract.IMU),
-            (TwistStamped, contract.TWIST),
-            (LaserScan, contract.SCAN),
-            (Range, contract.CONTACTS[0]),
-            (Range, contract.CONTACTS[1]),
-        )
-        for field, (msg_type, topic) in zip(StampSync.FIELDS, topics):
-            self.create_subscription(
-                msg_type, topic, lambda msg, f=field: self.sync.add(f, msg), qos
-            )
+        subscribe_sensors(self, self.sync)
         self.steps = 0
         self.inference_s = 0.0
         self.last_stamp, self.last_answer_time = -1, 0.0
