@@ -405,3 +405,14 @@ def test_render_finds_hardcore_and_reseeds_the_bag_does_not_show(ros, tmp_path):
     actions, _ = episode_data(out, rows[1])
     render.render_episode(actions, SEED, hardcore=True, out_path=tmp_path / "direct.gif")
     assert (tmp_path / "e1.gif").read_bytes() == (tmp_path / "direct.gif").read_bytes()
+
+
+def test_an_exported_bag_fills_the_td3_replay_buffer(recording, tmp_path):
+    from walker_ros.agents.td3 import TD3
+    from walker_ros.training import load_dataset
+
+    out, _, _ = recording
+    target, result = bags.export(out, tmp_path / "transitions")
+    agent = TD3(24, 4)
+    assert load_dataset(agent, target) == len(result) == agent.buffer.size
+    np.testing.assert_array_equal(agent.buffer.actions[: len(result)].numpy(), result.action)

@@ -130,3 +130,40 @@ def test_checkpoint_size_follows_the_buffer_not_its_capacity(tmp_path):
         agent.buffer.add(np.zeros(24), np.zeros(4), 0.0, np.zeros(24), False)
     save_tensors(agent.training_state(), tmp_path / "c.pt")
     assert (tmp_path / "c.pt").stat().st_size < 5_000_000  # the full buffer would be ~43 MB
+
+
+def write_dataset(path, steps=300, seed=0):
+    """Transitions as `walker-ros bag export` writes them, from a random rollout."""
+    from walker_ros.walker_env import make_env
+
+    env, rng = make_env(), np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    columns = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated", "truncated")}
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, 4).astype(np.float32)
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        for key, value in zip(columns, (obs, action, reward, next_obs, terminated, truncated)):
+            columns[key].append(value)
+        obs = env.reset()[0] if terminated or truncated else next_obs
+    np.savez(path, **{k: np.array(v) for k, v in columns.items()})
+
+
+def test_offline_training_from_a_recorded_dataset(ros, tmp_path):
+    write_dataset(tmp_path / "data.npz")
+    out = tmp_path / "offline"
+    overrides = tiny_td3(out, total_steps=0, dataset=str(tmp_path / "data.npz"), offline_updates=40)
+    trainer = ros.add(TrainerNode, parameter_overrides=overrides)
+    trainer.train(lambda: False)
+    state = load_tensors(out / "checkpoint.pt")["agent"]
+    assert len(state["buffer"]["obs"]) == 300  # the dataset, and no env step
+    assert int(state["updates"]) == 40
+    assert (out / "final.pt").exists()
+
+
+def test_a_bad_dataset_is_a_startup_error(ros, tmp_path):
+    (tmp_path / "bad.npz").write_bytes(b"not an npz")
+    trainer = ros.add(
+        TrainerNode, parameter_overrides=tiny_td3(tmp_path / "o", dataset=str(tmp_path / "bad.npz"))
+    )
+    with pytest.raises(StartupError, match="not a walker_ros dataset"):
+        trainer.train(lambda: False)

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from walker_ros.agents.errors import ModelError
 from walker_ros.agents.td3 import TD3, TD3Config, load_tensors, save_tensors
 from walker_ros.evaluation import evaluate
 from walker_ros.walker_env import FALL_REWARD
@@ -47,6 +48,10 @@ class TrainConfig:
     """Evaluate on BipedalWalkerHardcore-v3 (the training env is the caller's)."""
     torch_threads: int = 1
     """Intra-op threads; 1 is fastest on a busy 2-core machine."""
+    dataset: str | None = None
+    """An npz of recorded transitions (`walker-ros bag export`) put in the replay buffer first."""
+    offline_updates: int = 0
+    """Gradient steps on the buffer before any env step (with `dataset`: offline training)."""
 
 
 def episode_outcome(terminated: bool, reward: float) -> str:
@@ -72,6 +77,23 @@ class _CsvLog:
 
     def close(self) -> None:
         self.file.close()
+
+
+def load_dataset(agent: TD3, path: str | Path, fall_reward: float | None = None) -> int:
+    """Add an exported dataset's transitions to the replay buffer; ModelError when unusable."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            columns = {k: data[k] for k in ("obs", "action", "reward", "next_obs", "terminated")}
+    except (OSError, ValueError, KeyError) as err:
+        raise ModelError(f"{path}: not a walker_ros dataset ({err})") from None
+    n = len(columns["reward"])
+    if columns["obs"].shape != (n, agent.obs_dim) or columns["action"].shape != (n, agent.act_dim):
+        raise ModelError(f"{path}: dataset shapes do not match the learner")
+    for obs, action, reward, next_obs, terminated in zip(*columns.values()):
+        if fall_reward is not None and terminated and reward == FALL_REWARD:
+            reward = fall_reward
+        agent.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+    return n
 
 
 def step_all(envs: list[gym.Env], actions: list[np.ndarray]) -> list[tuple]:
@@ -111,6 +133,11 @@ def train_td3(
         agent.load_training_state(state["agent"])
         step, episode = int(state["step"]), int(state["episode"])
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
+    elif cfg.dataset:
+        n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
+        log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
+        for _ in range(cfg.offline_updates):
+            agent.update()
     (out / "config.json").write_text(
         json.dumps(
             {"train": dataclasses.asdict(cfg), "td3": dataclasses.asdict(agent.config)}, indent=2

@@ -10,6 +10,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from walker_ros import contract
+from walker_ros.agents.errors import ModelError
 from walker_ros.nodes.spin import StartupError, run
 from walker_ros.walker_env import FALL_REWARD, make_env
 
@@ -38,13 +39,17 @@ class TrainerNode(Node):
         self.fall_reward = declare("fall_reward", -10.0).value
         self.batch_size = declare("batch_size", 100).value
         self.learning_starts = declare("learning_starts", 10_000).value
+        self.dataset = declare("dataset", "").value
+        self.offline_updates = declare("offline_updates", 0).value
         if self.algorithm not in ALGORITHMS:
             raise StartupError(f"parameter algorithm must be one of {ALGORITHMS}")
         if self.source not in SOURCES:
             raise StartupError(f"parameter source must be one of {SOURCES}")
-        for name in ("total_steps", "episodes", "checkpoint_interval", "batch_size"):
+        for name in ("episodes", "checkpoint_interval", "batch_size"):
             if not self.get_parameter(name).value > 0:
                 raise StartupError(f"parameter {name} must be > 0")
+        if self.total_steps < 0 or self.offline_updates < 0:
+            raise StartupError("parameters total_steps and offline_updates must be >= 0")
         self.progress = self.create_publisher(
             DiagnosticArray, contract.TRAINER_PROGRESS, contract.STEP_QOS
         )
@@ -98,7 +103,6 @@ class TrainerNode(Node):
         from walker_ros.agents.td3 import TD3Config
         from walker_ros.training import TrainConfig, train_td3
 
-        fall = None if self.fall_reward == FALL_REWARD else self.fall_reward
         cfg = TrainConfig(
             total_steps=self.total_steps,
             seed=self.seed,
@@ -106,17 +110,16 @@ class TrainerNode(Node):
             checkpoint_interval=self.checkpoint_interval,
             eval_interval=self.eval_interval,
             eval_episodes=self.eval_episodes,
-            fall_reward=fall,
+            fall_reward=None if self.fall_reward == FALL_REWARD else self.fall_reward,
             hardcore=self.hardcore,
+            dataset=self.dataset or None,
+            offline_updates=self.offline_updates,
         )
-        train_td3(
-            envs,
-            cfg,
-            TD3Config(batch_size=self.batch_size, learning_starts=self.learning_starts),
-            log=self.get_logger().info,
-            on_episode=self.publish_progress,
-            should_stop=stopped,
-        )
+        agent_cfg = TD3Config(batch_size=self.batch_size, learning_starts=self.learning_starts)
+        try:
+            train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)
+        except ModelError as err:  # an unusable dataset file
+            raise StartupError(str(err)) from None
         best = out / "best.pt" if (out / "best.pt").exists() else out / "final.pt"
         model = out / "model.pt"
         if best.exists():
