@@ -61,7 +61,7 @@ def evaluate(
     episodes: int,
     seed: int,
     hardcore: bool = False,
-    on_episode: Callable[[int, float, str], None] | None = None,
+    on_episode: Callable[[int, float, str, int], None] | None = None,
 ) -> Evaluation:
     """Run `act` in the in-process env for `episodes` episodes."""
     sim = WalkerSim(hardcore)
@@ -77,7 +77,7 @@ def evaluate(
         act(sensed(step))  # a policy node answers the last observation too (its RNG moves on)
         result.add(total, step.outcome, n)
         if on_episode is not None:
-            on_episode(index, total, step.outcome)
+            on_episode(index, total, step.outcome, n)
     sim.close()
     return result
 
@@ -87,7 +87,7 @@ def evaluate_through_ros(
     episodes: int,
     seed: int,
     hardcore: bool = False,
-    on_episode: Callable[[int, float, str], None] | None = None,
+    on_episode: Callable[[int, float, str, int], None] | None = None,
 ) -> Evaluation:
     """Run the sim node and the policy node in lockstep (one process, own context)."""
     import rclpy
@@ -112,7 +112,7 @@ def evaluate_through_ros(
         if len(result.returns) < episodes:
             result.add(summary.episode_return, summary.outcome, summary.steps)
             if on_episode is not None:
-                on_episode(summary.index, summary.episode_return, summary.outcome)
+                on_episode(summary.index, summary.episode_return, summary.outcome, summary.steps)
 
     try:
         policy_node = PolicyNode(
@@ -159,7 +159,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     bar = tqdm(total=args.episodes, desc=f"{args.policy}", unit="ep", file=sys.stderr)
 
-    def on_episode(index: int, episode_return: float, outcome: str) -> None:
+    def on_episode(index: int, episode_return: float, outcome: str, steps: int) -> None:
         bar.set_postfix_str(f"last {episode_return:.1f} ({outcome})")
         bar.update()
 
