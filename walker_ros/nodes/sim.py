@@ -23,6 +23,16 @@ from walker_ros.nodes.spin import StartupError, run
 from walker_ros.walker_env import DT, Step, WalkerSim
 
 MODES = ("realtime", "lockstep")
+# Read once when the node starts (seed, hardcore and auto_reset apply at run time).
+STARTUP_PARAMETERS = (
+    "mode",
+    "real_time_factor",
+    "command_timeout",
+    "resend_period",
+    "publish_clock",
+    "markers_every",
+    "camera_every",
+)
 
 
 class SimNode(Node):
@@ -240,7 +250,13 @@ class SimNode(Node):
 
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Setting `seed`, even to its current value, reseeds at the next reset (as
-        Gymnasium's reset(seed=...) does)."""
+        Gymnasium's reset(seed=...) does). Start-up parameters refuse a change rather than
+        accept one that would do nothing."""
+        fixed = [p.name for p in params if p.name in STARTUP_PARAMETERS]
+        if fixed:
+            return SetParametersResult(
+                successful=False, reason=f"{', '.join(fixed)}: set at start-up only"
+            )
         if any(p.name == "seed" for p in params):
             self.reseed_requested = True
         return SetParametersResult(successful=True)
