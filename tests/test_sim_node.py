@@ -53,6 +53,11 @@ def scripted(actions, seen):
     return make_act
 
 
+def published(sim: SimNode) -> contract.SensorMessages:
+    """The sensor messages of the sim's last step, as a subscriber decodes them."""
+    return contract.to_messages(sim.last_state, sim.stamp)
+
+
 def lockstep(**params):
     return [Parameter("mode", value="lockstep")] + [
         Parameter(k, value=v) for k, v in params.items()
@@ -119,7 +124,10 @@ def test_bad_commands_are_rejected_without_a_step(ros):
     before = sim.physics_steps
     for bad in ([], [1.0, 2.0], [float("nan")] * 4, [0.0, float("inf"), 0.0, 0.0], [0.0] * 5):
         pub.publish(Float64MultiArray(data=bad))
-    assert ros.spin_until(lambda: sim.rejected_commands == 5)
+    # Bytes that are no Float64MultiArray (another endianness, cut short) are rejected too.
+    pub.publish(b"\x00\x00\x00\x00" + bytes(24))
+    pub.publish(b"\x00\x01\x00\x00\x05")
+    assert ros.spin_until(lambda: sim.rejected_commands == 7)
     assert sim.physics_steps == before
     pub.publish(Float64MultiArray(data=[500.0, 0.0, 0.0, -80.0]))
     assert ros.spin_until(lambda: sim.physics_steps == before + 1)
@@ -131,7 +139,7 @@ def test_reset_service_and_seed_change_apply_at_next_reset(ros):
     listener = ros.add(Listener)
     client = listener.create_client(Trigger, contract.RESET)
     assert client.wait_for_service(timeout_sec=5)
-    first = sim.last_messages.scan.ranges
+    first = published(sim).scan.ranges
     sim.set_parameters([Parameter("seed", value=5)])
     future = client.call_async(Trigger.Request())
     assert ros.spin_until(future.done)
@@ -139,10 +147,10 @@ def test_reset_service_and_seed_change_apply_at_next_reset(ros):
     assert sim.episode_index == 1
     sim.set_parameters([Parameter("seed", value=6)])
     sim.reset_episode()
-    other = sim.last_messages.scan.ranges
+    other = published(sim).scan.ranges
     sim.set_parameters([Parameter("seed", value=5)])
     sim.reset_episode()
-    assert sim.last_messages.scan.ranges == first  # the same seed gives the same terrain
+    assert published(sim).scan.ranges == first  # the same seed gives the same terrain
     assert other != first
     assert ros.spin_until(lambda: len(listener.episodes) >= 3)
     assert {e.outcome for e in listener.episodes} == {"reset"}
@@ -157,7 +165,7 @@ def test_ten_thousand_resets_in_a_row(ros):
         sim.reset_episode()
     grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before) / 1024
     assert sim.episode_index == 10_100
-    assert np.isfinite(contract.to_observation(sim.last_messages)).all()
+    assert np.isfinite(contract.to_observation(published(sim))).all()
     assert grown_mib < 50, f"memory grew {grown_mib:.0f} MiB over 10,000 resets"
     sim.physics_step(np.zeros(4, dtype=np.float32))  # and the last episode still steps
     assert sim.episode_steps == 1
@@ -204,9 +212,9 @@ def test_realtime_holds_commands_then_times_out(ros):
     pub.publish(Float64MultiArray(data=[80.0, 0.0, 0.0, 0.0]))
     assert ros.spin_until(lambda: sim.last_action[0] == 1.0)
     ros.spin_for(0.1)
-    assert sim.last_messages.joint_states.effort[0] != 0.0
+    assert published(sim).joint_states.effort[0] != 0.0
     ros.spin_for(0.4)  # past command_timeout: the motors get zero effort
-    assert abs(sim.last_messages.joint_states.effort[0]) < 1e-9
+    assert abs(published(sim).joint_states.effort[0]) < 1e-9
 
 
 def test_bad_mode_is_a_startup_error(ros):

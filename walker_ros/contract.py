@@ -8,7 +8,9 @@ negative pitch about y. `msg_docs/` describes the same contract for people.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -133,32 +135,72 @@ def new_messages() -> SensorMessages:
     return SensorMessages(joints, imu, twist, scan, (contacts[0], contacts[1]))
 
 
+class SensorReading(NamedTuple):
+    """What the six sensor messages say about one step, in ROS units and axes.
+
+    `fill_messages` writes it into messages and `walker_ros.cdr` into CDR bytes, so the physics
+    map to the topics here only. Frames, names, limits and covariances are `new_messages`'."""
+
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
+    efforts: tuple[float, ...]
+    orientation: tuple[float, float, float, float]  # x, y, z, w
+    angular_velocity: tuple[float, float, float]  # the IMU's and the twist's
+    linear_acceleration: tuple[float, float, float]
+    linear_velocity: tuple[float, float, float]
+    ranges: list[float]
+    contact_ranges: tuple[float, float]
+
+
+def sensor_reading(state: RobotState) -> SensorReading:
+    pitch = -state.hull_angle
+    ax, az = specific_force(state)
+    vx, vz = state.hull_velocity
+    c1, c2 = state.contacts
+    return SensorReading(
+        positions=state.joint_angles,
+        velocities=state.joint_speeds,
+        efforts=state.joint_torques,
+        orientation=(0.0, math.sin(pitch / 2), 0.0, math.cos(pitch / 2)),
+        angular_velocity=(0.0, -state.hull_angular_velocity, 0.0),
+        linear_acceleration=(ax, 0.0, az),
+        linear_velocity=(vx, 0.0, vz),
+        ranges=[f * LIDAR_RANGE if f < 1.0 else math.inf for f in state.lidar_fractions],
+        contact_ranges=(-math.inf if c1 else math.inf, -math.inf if c2 else math.inf),
+    )
+
+
+def _set_xyz(vector, values: tuple[float, float, float]) -> None:
+    vector.x, vector.y, vector.z = values
+
+
 def fill_messages(msgs: SensorMessages, state: RobotState, t: Time) -> SensorMessages:
-    """Write one physics step into `msgs` in place (the sim reuses one set: no allocations)."""
+    """Write one physics step into `msgs` in place (no allocations)."""
+    r = sensor_reading(state)
     joints = msgs.joint_states
     joints.header.stamp = t
-    joints.position = state.joint_angles
-    joints.velocity = state.joint_speeds
-    joints.effort = state.joint_torques
+    joints.position = r.positions
+    joints.velocity = r.velocities
+    joints.effort = r.efforts
 
-    pitch = -state.hull_angle
     imu = msgs.imu
     imu.header.stamp = t
-    imu.orientation.y, imu.orientation.w = math.sin(pitch / 2), math.cos(pitch / 2)
-    imu.angular_velocity.y = -state.hull_angular_velocity
-    imu.linear_acceleration.x, imu.linear_acceleration.z = specific_force(state)
+    q = imu.orientation
+    q.x, q.y, q.z, q.w = r.orientation
+    _set_xyz(imu.angular_velocity, r.angular_velocity)
+    _set_xyz(imu.linear_acceleration, r.linear_acceleration)
 
     twist = msgs.twist
     twist.header.stamp = t
-    twist.twist.linear.x, twist.twist.linear.z = state.hull_velocity
-    twist.twist.angular.y = -state.hull_angular_velocity
+    _set_xyz(twist.twist.linear, r.linear_velocity)
+    _set_xyz(twist.twist.angular, r.angular_velocity)
 
     msgs.scan.header.stamp = t
-    msgs.scan.ranges = [f * LIDAR_RANGE if f < 1.0 else math.inf for f in state.lidar_fractions]
+    msgs.scan.ranges = r.ranges
 
-    for contact, touching in zip(msgs.contacts, state.contacts):
+    for contact, value in zip(msgs.contacts, r.contact_ranges):
         contact.header.stamp = t
-        contact.range = -math.inf if touching else math.inf
+        contact.range = value
     return msgs
 
 
@@ -170,31 +212,49 @@ def to_messages(state: RobotState, t: Time) -> SensorMessages:
 def to_observation(msgs: SensorMessages) -> np.ndarray:
     """The env's 24-value observation, rebuilt exactly as `BipedalWalker.step` builds it."""
     q = msgs.imu.orientation
-    hull_angle = -2.0 * math.atan2(q.y, q.w)
-    angular_velocity = -msgs.imu.angular_velocity.y
-    vx, vy = msgs.twist.twist.linear.x, msgs.twist.twist.linear.z
-    by_name = dict(
-        zip(msgs.joint_states.name, zip(msgs.joint_states.position, msgs.joint_states.velocity))
+    twist = msgs.twist.twist.linear
+    joints = msgs.joint_states
+    return observation_from(
+        q.y,
+        q.w,
+        msgs.imu.angular_velocity.y,
+        twist.x,
+        twist.z,
+        dict(zip(joints.name, zip(joints.position, joints.velocity))),
+        (msgs.contacts[0].range, msgs.contacts[1].range),
+        msgs.scan.ranges,
     )
-    (a0, s0), (a1, s1), (a2, s2), (a3, s3) = (by_name[n] for n in JOINT_NAMES)
-    c1, c2 = (1.0 if c.range == -math.inf else 0.0 for c in msgs.contacts)
+
+
+def observation_from(
+    q_y: float,
+    q_w: float,
+    angular_velocity_y: float,
+    vx: float,
+    vz: float,
+    joints: dict[str, tuple[float, float]],
+    contact_ranges: tuple[float, float],
+    ranges: Iterable[float],
+) -> np.ndarray:
+    """The observation from the sensor values, however they were read (messages or CDR)."""
+    (a0, s0), (a1, s1), (a2, s2), (a3, s3) = (joints[n] for n in JOINT_NAMES)
     obs = [
-        hull_angle,
-        2.0 * angular_velocity / FPS,
+        -2.0 * math.atan2(q_y, q_w),
+        2.0 * -angular_velocity_y / FPS,
         0.3 * vx * (VIEWPORT_W / SCALE) / FPS,
-        0.3 * vy * (VIEWPORT_H / SCALE) / FPS,
+        0.3 * vz * (VIEWPORT_H / SCALE) / FPS,
         a0,
         s0 / SPEED_HIP,
         a1 + 1.0,
         s1 / SPEED_KNEE,
-        c1,
+        1.0 if contact_ranges[0] == -math.inf else 0.0,
         a2,
         s2 / SPEED_HIP,
         a3 + 1.0,
         s3 / SPEED_KNEE,
-        c2,
+        1.0 if contact_ranges[1] == -math.inf else 0.0,
     ]
-    obs += [r / LIDAR_RANGE if math.isfinite(r) else 1.0 for r in msgs.scan.ranges]
+    obs += [r / LIDAR_RANGE if math.isfinite(r) else 1.0 for r in ranges]
     return np.array(obs, dtype=np.float32)
 
 
@@ -204,18 +264,18 @@ class CommandError(ValueError):
 
 def effort_to_action(efforts) -> tuple[np.ndarray, bool]:
     """Env action from 4 efforts in N*m, and whether any was clipped to +-80 N*m."""
-    values = np.asarray(efforts, dtype=np.float64)
-    if values.shape != (ACT_DIM,):
-        raise CommandError(f"expected {ACT_DIM} efforts, got {values.size}")
-    if not np.all(np.isfinite(values)):
+    if len(efforts) != ACT_DIM:  # plain floats: numpy costs more than the rest of it here
+        raise CommandError(f"expected {ACT_DIM} efforts, got {len(efforts)}")
+    if not all(math.isfinite(e) for e in efforts):
         raise CommandError("efforts must be finite numbers")
-    clipped = np.clip(values, -MAX_EFFORT, MAX_EFFORT)
-    return (clipped / MAX_EFFORT).astype(np.float32), bool(np.any(clipped != values))
+    clipped = [min(max(float(e), -MAX_EFFORT), MAX_EFFORT) for e in efforts]
+    action = np.array(clipped, dtype=np.float64) / MAX_EFFORT
+    return action.astype(np.float32), any(c != e for c, e in zip(clipped, efforts))
 
 
 def action_to_effort(action: np.ndarray) -> list[float]:
     """4 efforts in N*m for an env action in [-1, 1]."""
-    return [float(a) * MAX_EFFORT for a in np.clip(action, -1.0, 1.0)]
+    return [min(max(float(a), -1.0), 1.0) * MAX_EFFORT for a in action]
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from walker_ros import contract
+from walker_ros import cdr, contract
 from walker_ros.nodes.policy import StampSync, subscribe_sensors
 from walker_ros.walker_env import FALL_REWARD, make_env
 
@@ -66,14 +66,18 @@ class RosWalkerEnv(gym.Env):
         self.executor = executor or EventsExecutor(context=context)
         self.executor.add_node(self.node)
 
-        self.observations: collections.deque[tuple[int, np.ndarray]] = collections.deque()
+        self.observations: collections.deque[tuple[int, cdr.SensorFrames]] = collections.deque()
         self.rewards: collections.deque[float] = collections.deque()
         self.outcomes: dict[int, str] = {}
-        self.sync = StampSync(lambda t, msgs: self.observations.append((t, msgs)))
+        self.sync = StampSync(lambda t, frames: self.observations.append((t, frames)))
         subscribe_sensors(self.node, self.sync)
         qos = contract.STEP_QOS
         self.node.create_subscription(
-            Float64, contract.REWARD, lambda m: self.rewards.append(m.data), qos
+            Float64,
+            contract.REWARD,
+            lambda data: self.rewards.append(cdr.float64_data(data)),
+            qos,
+            raw=True,
         )
         self.node.create_subscription(DiagnosticArray, contract.EPISODE, self._on_episode, qos)
         self.commands = self.node.create_publisher(
@@ -122,8 +126,8 @@ class RosWalkerEnv(gym.Env):
             return bool(self.observations)
 
         self._spin_until(newer, "observation")
-        self.last_stamp, msgs = self.observations.popleft()
-        return contract.to_observation(msgs)
+        self.last_stamp, frames = self.observations.popleft()
+        return cdr.to_observation(frames)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -147,7 +151,7 @@ class RosWalkerEnv(gym.Env):
         """First half of a step: command the sim (a vector of envs sends to all, then
         receives from all, so sims in other processes step in parallel)."""
         efforts = contract.action_to_effort(np.asarray(action, dtype=np.float32))
-        self.commands.publish(Float64MultiArray(data=efforts))
+        self.commands.publish(cdr.float64_array(efforts))
 
     def receive(self):
         """Second half of a step: what the sim published for it."""

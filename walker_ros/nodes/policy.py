@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
+from typing import ClassVar
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from walker_ros import contract
+from walker_ros import cdr, contract
 from walker_ros.agents.errors import ModelError
 from walker_ros.models import default_model
 from walker_ros.nodes.spin import StartupError, run
@@ -19,42 +21,48 @@ STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 class StampSync:
-    """Exact-time synchroniser: calls back once all topics of one stamp have arrived."""
+    """Exact-time synchroniser: calls back with the six CDR messages of one stamp once all
+    have arrived (`SENSOR_TOPICS` order); older incomplete stamps are dropped."""
 
     FIELDS = tuple(field for field, _, _ in contract.SENSOR_TOPICS)
+    _SLOT: ClassVar[dict[str, int]] = {field: i for i, field in enumerate(FIELDS)}
 
-    def __init__(self, callback: Callable[[int, contract.SensorMessages], None], keep: int = 32):
+    def __init__(self, callback: Callable[[int, cdr.SensorFrames], None], keep: int = 32):
         self.callback = callback
         self.keep = keep
-        self.pending: dict[int, dict[str, object]] = {}
+        self.pending: dict[int, list] = {}  # stamp -> one slot per field, in FIELDS order
 
-    def add(self, field: str, msg) -> None:
-        t = contract.stamp_ns(msg.header.stamp)
-        slots = self.pending.setdefault(t, {})
-        slots[field] = msg
-        if len(slots) == len(self.FIELDS):
+    def add(self, field: str, data: bytes) -> None:
+        t = cdr.stamp_ns(data)
+        slots = self.pending.get(t)
+        if slots is None:
+            slots = self.pending[t] = [None] * len(self.FIELDS)
+        slots[self._SLOT[field]] = data
+        if None not in slots:
             for old in [k for k in self.pending if k <= t]:
                 del self.pending[old]
+            joint_states, imu, twist, scan, contact_1, contact_2 = slots
             self.callback(
-                t,
-                contract.SensorMessages(
-                    slots["joint_states"],
-                    slots["imu"],
-                    slots["twist"],
-                    slots["scan"],
-                    (slots["contact_1"], slots["contact_2"]),
-                ),
+                t, cdr.SensorFrames(joint_states, imu, twist, scan, (contact_1, contact_2))
             )
         elif len(self.pending) > self.keep:
             del self.pending[min(self.pending)]
 
 
 def subscribe_sensors(node: Node, sync: StampSync) -> None:
-    """Feed the six sensor topics of the contract into `sync`."""
+    """Feed the six sensor topics of the contract into `sync`, as CDR bytes (raw: rclpy's
+    conversion to Python messages would cost more than the physics step)."""
+
+    def add(field: str, data: bytes) -> None:
+        try:
+            sync.add(field, data)
+        except cdr.CdrError as err:
+            node.get_logger().warning(
+                f"dropped a {field} message: {err}", throttle_duration_sec=5.0
+            )
+
     for field, msg_type, topic in contract.SENSOR_TOPICS:
-        node.create_subscription(
-            msg_type, topic, lambda msg, f=field: sync.add(f, msg), contract.STEP_QOS
-        )
+        node.create_subscription(msg_type, topic, partial(add, field), contract.STEP_QOS, raw=True)
 
 
 class PolicyNode(Node):
@@ -76,17 +84,17 @@ class PolicyNode(Node):
         self.create_timer(10.0, self.log_inference_time, clock=STEADY_CLOCK)
         self.get_logger().info(f"{name} ready")
 
-    def on_observation(self, t: int, msgs: contract.SensorMessages) -> None:
+    def on_observation(self, t: int, frames: cdr.SensorFrames) -> None:
         now = time.monotonic()
         if t == self.last_stamp and now - self.last_answer_time < self.REANSWER_AFTER:
             return  # a lockstep resend that crossed our answer: answering twice steps twice
         self.last_stamp, self.last_answer_time = t, now
-        obs = contract.to_observation(msgs)
+        obs = cdr.to_observation(frames)
         start = time.perf_counter()
         action = self.act(obs)
         self.inference_s += time.perf_counter() - start
         self.steps += 1
-        self.commands.publish(Float64MultiArray(data=contract.action_to_effort(action)))
+        self.commands.publish(cdr.float64_array(contract.action_to_effort(action)))
 
     def log_inference_time(self) -> None:
         """Off the hot path: a logger call costs more than a whole physics step."""

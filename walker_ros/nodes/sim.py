@@ -18,7 +18,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from walker_ros import contract, visualization
+from walker_ros import cdr, contract, visualization
 from walker_ros.nodes.spin import StartupError, run
 from walker_ros.walker_env import DT, Step, WalkerSim
 
@@ -69,8 +69,9 @@ class SimNode(Node):
         self.reward_pub = self.create_publisher(Float64, contract.REWARD, qos)
         self.episode_pub = self.create_publisher(DiagnosticArray, contract.EPISODE, qos)
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
+        # Raw: the sim reads commands and packs the per-step messages as CDR (walker_ros.cdr).
         self.create_subscription(
-            Float64MultiArray, contract.COMMANDS, self.on_command, contract.COMMAND_QOS
+            Float64MultiArray, contract.COMMANDS, self.on_command, contract.COMMAND_QOS, raw=True
         )
         self.create_service(Trigger, contract.RESET, self.on_reset)
         # Visuals, off by default: with both off the hot path pays one integer check.
@@ -88,7 +89,7 @@ class SimNode(Node):
         self.rejected_commands = 0
         self.clipped_commands = 0
         self.physics_steps = 0  # global: the clock, never reset
-        self.last_messages = contract.new_messages()
+        self.encoder = cdr.StepEncoder()
         self.sim: WalkerSim | None = None
         self.seed: int | None = None
         self.episode_index = -1
@@ -168,10 +169,11 @@ class SimNode(Node):
         self.stamp = contract.stamp(self.physics_steps)
 
     def publish_step(self, step: Step, with_reward: bool) -> None:
-        contract.fill_messages(self.last_messages, step.state, self.stamp)
+        self.last_state = step.state
+        self.last_frames = self.encoder.encode(step.state, self.stamp)
         self.publish_sensors()
         if with_reward:
-            self.reward_pub.publish(Float64(data=step.reward))
+            self.reward_pub.publish(cdr.float64(step.reward))
         self.last_publish_time = time.monotonic()
         if self.visuals:
             self.publish_visuals(new_episode=not with_reward)
@@ -193,22 +195,22 @@ class SimNode(Node):
             self.image_pub.publish(visualization.render_image(self.sim.env.render(), self.stamp))
 
     def publish_sensors(self) -> None:
-        msgs = self.last_messages
+        frames = self.last_frames
         if self.publish_clock:
-            self.clock_pub.publish(Clock(clock=self.stamp))
-        self.joint_pub.publish(msgs.joint_states)
-        self.imu_pub.publish(msgs.imu)
-        self.twist_pub.publish(msgs.twist)
-        self.scan_pub.publish(msgs.scan)
-        for pub, msg in zip(self.contact_pubs, msgs.contacts):
-            pub.publish(msg)
+            self.clock_pub.publish(cdr.clock(self.stamp))
+        self.joint_pub.publish(frames.joint_states)
+        self.imu_pub.publish(frames.imu)
+        self.twist_pub.publish(frames.twist)
+        self.scan_pub.publish(frames.scan)
+        for pub, frame in zip(self.contact_pubs, frames.contacts):
+            pub.publish(frame)
 
     # Callbacks
 
-    def on_command(self, msg: Float64MultiArray) -> None:
+    def on_command(self, data: bytes) -> None:
         try:
-            action, clipped = contract.effort_to_action(msg.data)
-        except contract.CommandError as err:
+            action, clipped = contract.effort_to_action(cdr.float64_array_data(data))
+        except (contract.CommandError, cdr.CdrError) as err:
             self.rejected_commands += 1
             self.get_logger().warning(
                 f"rejected command ({self.rejected_commands} so far): {err}",
