@@ -1,5 +1,6 @@
-"""Tabular learners: bucketing, the two update rules, seeding and safe model files."""
+"""Tabular learners: bucketing, the two update rules, seeding, resume and safe model files."""
 
+import json
 import pickle
 
 import gymnasium as gym
@@ -218,6 +219,69 @@ def test_same_seed_same_table_and_actions(kind):
     assert all(np.array_equal(first.act(o), again.act(o)) for o in observations)
 
 
+# Checkpoints and resume
+
+
+class RandomWalker(FakeWalker):
+    """A FakeWalker whose fall step each reset draws from its RNG, so episodes depend on it."""
+
+    def reset(self, *, seed=None, options=None):
+        result = super().reset(seed=seed, options=options)
+        self.fall_after = int(self.np_random.integers(2, 9))
+        return result
+
+
+LEARNERS = [(train_qlearning, QLearningConfig), (train_monte_carlo, MonteCarloConfig)]
+
+
+def resumable(train, config, path, on_episode=None, env=None, **options):
+    """Ten episodes of a fresh RandomWalker (unless given), checkpointed every 3 to `path`."""
+    options.setdefault("log", lambda message: None)
+    cfg = config(episodes=10, seed=3, epsilon_decay=0.8)
+    env = env or RandomWalker()
+    return train(
+        env,
+        cfg,
+        on_episode,
+        discretizer=TINY,
+        actions=TWO_ACTIONS,
+        checkpoint=path,
+        checkpoint_interval=3,
+        **options,
+    )
+
+
+@pytest.mark.parametrize("train, config", LEARNERS)
+def test_interrupted_training_resumes_to_the_uninterrupted_table(tmp_path, train, config):
+    whole_log = []
+    whole = resumable(train, config, tmp_path / "whole.npz", whole_log.append)
+    path, log, messages = tmp_path / "parts.npz", [], []
+
+    def crash_in_episode_4(info):
+        log.append(info)
+        if info["episode"] == 4:
+            raise RuntimeError("killed")
+
+    with pytest.raises(RuntimeError):
+        resumable(train, config, path, crash_in_episode_4)
+    del log[3:]  # the checkpoint after 3 episodes survives; episodes 3 and 4 run again
+    env = RandomWalker()
+    resumable(
+        train, config, path, log.append, env, should_stop=lambda: len(log) == 7, log=messages.append
+    )
+    assert env.reset_seeds == [None] * 4  # the env's RNG came from the checkpoint
+    parts = resumable(train, config, path, log.append, log=messages.append)
+    assert messages == [
+        f"resumed from {path} at step {whole_log[2]['step']}, episode 3",
+        f"resumed from {path} at step {whole_log[6]['step']}, episode 7",
+    ]
+    assert log == whole_log  # each episode once, with the same length, return and epsilon
+    for name in type(whole).TABLES:
+        assert np.array_equal(getattr(parts, name), getattr(whole, name))
+    assert parts.rng.random() == whole.rng.random()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["parts.npz", "whole.npz"]  # no tmp
+
+
 # Model files
 
 
@@ -352,3 +416,35 @@ def test_loading_never_unpickles(tmp_path):
     UNPICKLED.clear()
     one_line_model_error(QLearning.load, hostile)
     assert UNPICKLED == []
+
+
+def test_a_bad_checkpoint_is_a_one_line_model_error(tmp_path):
+    good = tmp_path / "good.npz"
+    resumable(train_qlearning, QLearningConfig, good)
+    with np.load(good) as data:
+        fields = dict(data)
+    other_seed = {**json.loads(str(fields["config"])), "seed": 4}
+    cases = {
+        "bad_rng_json": {"rng": np.array("{not json")},
+        "wrong_rng": {"rng": np.array('{"bit_generator": "MT19937", "state": {}}')},
+        "no_env_rng": {"env_rng": None},
+        "negative_episode": {"episode": np.array(-1)},
+        "fractional_step": {"step": np.array(2.5)},
+        "other_seed": {"config": np.array(json.dumps(other_seed))},
+        "pickled_rng": {"rng": np.array([Payload()], dtype=object)},
+    }
+    for name, change in cases.items():
+        broken = {k: v for k, v in {**fields, **change}.items() if v is not None}
+        np.savez(tmp_path / f"{name}.npz", **broken)
+    (tmp_path / "garbage.npz").write_bytes(b"this is not a zip archive at all")
+    (tmp_path / "truncated.npz").write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    resumable(train_monte_carlo, MonteCarloConfig, tmp_path / "mc.npz")
+
+    def resume(path):
+        resumable(train_qlearning, QLearningConfig, path)
+
+    UNPICKLED.clear()
+    for name in [*cases, "garbage", "truncated", "mc"]:
+        one_line_model_error(resume, tmp_path / f"{name}.npz")
+    assert UNPICKLED == []
+    assert "other settings (seed)" in one_line_model_error(resume, tmp_path / "other_seed.npz")

@@ -10,11 +10,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import contract
-from walker_ros.agents.tabular import QLearning
+from walker_ros.agents.tabular import MonteCarlo, QLearning
 from walker_ros.agents.td3 import TD3, load_tensors
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
+from walker_ros.training import train_tabular
 
 
 def params(**values):
@@ -107,6 +108,61 @@ def test_tabular_training_writes_a_loadable_table(ros, tmp_path):
     model = trainer.train(lambda: False)
     assert QLearning.load(model).act(make_obs()).shape == (4,)
     assert len(rows(out / "episodes.csv")) == 3
+
+
+def test_tabular_node_stops_on_request_and_resumes(ros, tmp_path):
+    out = tmp_path / "mc"
+    overrides = params(algorithm="mc", episodes=5, output=str(out))
+    asked = []
+    ros.add(TrainerNode, parameter_overrides=overrides).train(
+        lambda: len(asked) > 2 or asked.append(1)
+    )
+    assert len(rows(out / "episodes.csv")) == 3  # asked before each episode: True at the 4th
+    assert (out / "checkpoint.npz").exists()
+    ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
+    assert [r["episode"] for r in rows(out / "episodes.csv")] == ["0", "1", "2", "3", "4"]
+
+
+def test_a_corrupt_tabular_checkpoint_is_a_startup_error(ros, tmp_path):
+    (tmp_path / "q").mkdir()
+    (tmp_path / "q" / "checkpoint.npz").write_bytes(b"half a file")
+    trainer = ros.add(
+        TrainerNode, parameter_overrides=params(algorithm="qlearning", output=str(tmp_path / "q"))
+    )
+    with pytest.raises(StartupError, match="cannot read checkpoint file"):
+        trainer.train(lambda: False)
+
+
+@pytest.mark.parametrize("algorithm, cls", [("qlearning", QLearning), ("mc", MonteCarlo)])
+def test_stopped_tabular_training_resumes_to_the_uninterrupted_table(tmp_path, algorithm, cls):
+    from walker_ros.walker_env import make_env
+
+    whole = train_tabular(algorithm, make_env(), 6, 0, tmp_path / "whole")
+    # One env for both parts: Box2D's world keeps state across resets, and no checkpoint can.
+    env, out, done, messages = make_env(), tmp_path / "parts", [], []
+    train_tabular(
+        algorithm,
+        env,
+        6,
+        0,
+        out,
+        done.append,
+        checkpoint_interval=2,
+        should_stop=lambda: len(done) == 3,
+        log=messages.append,
+    )
+    parts = train_tabular(algorithm, env, 6, 0, out, done.append, log=messages.append)
+    expected = rows(whole.parent / "episodes.csv")
+    logged = rows(out / "episodes.csv")
+    assert [r["episode"] for r in logged] == [str(i) for i in range(6)]  # each episode once
+    assert [(r["step"], r["return"]) for r in logged] == [
+        (r["step"], r["return"]) for r in expected
+    ]
+    assert messages == [
+        f"resumed from {out / 'checkpoint.npz'} at step {expected[2]['step']}, episode 3"
+    ]
+    for name in cls.TABLES:
+        assert np.array_equal(getattr(cls.load(parts), name), getattr(cls.load(whole), name))
 
 
 def test_bad_parameters_are_startup_errors(ros):

@@ -6,6 +6,7 @@ import argparse
 import importlib
 import sys
 
+from walker_ros.agents.errors import ModelError
 from walker_ros.executables import EXECUTABLES
 
 # Tool verbs: module with add_arguments(parser) and main(args) -> exit code.
@@ -40,7 +41,11 @@ def main(argv: list[str] | None = None) -> int:
         doc = (tools[name].__doc__ or "").strip().splitlines()[0]
         tools[name].add_arguments(verbs.add_parser(name, help=doc, description=doc))
     args = parser.parse_args(argv)
-    return tools[args.verb].main(args)
+    try:
+        return tools[args.verb].main(args)
+    except ModelError as err:  # a missing, corrupt or mismatched model or checkpoint file
+        print(f"error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

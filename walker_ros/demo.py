@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from walker_ros.agents.errors import ModelError
 from walker_ros.evaluation import evaluate_through_ros
 from walker_ros.models import default_model
 from walker_ros.policies import POLICIES, load_act
@@ -34,11 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """The sim and a policy node in lockstep (see `evaluate_through_ros`), then the GIF."""
-    try:
-        act = load_act(args.policy, seed=args.seed)
-    except ModelError as err:
-        print(f"error: {err}")
-        return 2
+    act = load_act(args.policy, seed=args.seed)  # a ModelError: one line in walker_ros.cli
     actions: list[np.ndarray] = []  # what the policy answered, in order
 
     def recording(obs: np.ndarray) -> np.ndarray:

@@ -18,7 +18,6 @@ import numpy as np
 from tqdm import tqdm
 
 from walker_ros import contract
-from walker_ros.agents.errors import ModelError
 from walker_ros.policies import POLICIES, Act, load_act
 from walker_ros.walker_env import WalkerSim
 
@@ -163,15 +162,12 @@ def main(args: argparse.Namespace) -> int:
         bar.set_postfix_str(f"last {episode_return:.1f} ({outcome})")
         bar.update()
 
-    try:
+    try:  # a ModelError becomes one line in walker_ros.cli
         act = load_act(args.policy, args.model, args.seed)
         run = evaluate_through_ros if args.through_ros else evaluate
         result = run(act, args.episodes, args.seed, args.hardcore, on_episode)
-    except ModelError as err:
+    finally:
         bar.close()
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    bar.close()
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))

@@ -226,23 +226,31 @@ def train_tabular(
     seed: int,
     out_dir: str | Path,
     on_episode: Callable[[dict], None] | None = None,
+    *,
+    checkpoint_interval: int = 50,
+    should_stop: Callable[[], bool] = lambda: False,
+    log: Callable[[str], None] = print,
 ) -> Path:
     """Q-learning ('qlearning') or Monte Carlo ('mc') with the default settings, logged to
-    OUT/episodes.csv like TD3; the table goes to OUT/model.npz. Returns the model path."""
+    OUT/episodes.csv like TD3; the table goes to OUT/model.npz. Returns the model path.
+
+    Like TD3 it resumes from OUT/checkpoint.npz, which it writes every `checkpoint_interval`
+    episodes and when it ends (all episodes done or should_stop()); a resumed run appends to
+    episodes.csv."""
     from walker_ros.agents import tabular
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
-    step, start = 0, time.perf_counter()
+    episodes_log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
+    run_steps, start = 0, time.perf_counter()
 
     def log_episode(info: dict) -> None:
-        nonlocal step
-        step += info["length"]
+        nonlocal run_steps
+        run_steps += info["length"]
         wall = time.perf_counter() - start
         row = {
             "episode": info["episode"],
-            "step": step,
+            "step": info["step"],
             "return": round(info["return"], 3),
             "length": info["length"],
             # Training episodes are capped (tabular max_episode_steps): a cap is a time limit.
@@ -252,21 +260,29 @@ def train_tabular(
             if info["terminated"]
             else "time_limit",
             "wall_s": round(wall, 1),
-            "steps_per_s": round(step / max(wall, 1e-9), 1),
+            "steps_per_s": round(run_steps / max(wall, 1e-9), 1),
         }
-        log.write(row)
+        episodes_log.write(row)
         if on_episode is not None:
             on_episode(row)
 
-    if algorithm == "qlearning":
-        config = tabular.QLearningConfig(episodes=episodes, seed=seed)
-        agent = tabular.train_qlearning(env, config, log_episode)
-    elif algorithm == "mc":
-        config = tabular.MonteCarloConfig(episodes=episodes, seed=seed)
-        agent = tabular.train_monte_carlo(env, config, log_episode)
-    else:
-        raise ValueError(f"unknown tabular algorithm {algorithm!r}")
-    log.close()
+    options = dict(
+        checkpoint=out / "checkpoint.npz",
+        checkpoint_interval=checkpoint_interval,
+        should_stop=should_stop,
+        log=log,
+    )
+    try:
+        if algorithm == "qlearning":
+            config = tabular.QLearningConfig(episodes=episodes, seed=seed)
+            agent = tabular.train_qlearning(env, config, log_episode, **options)
+        elif algorithm == "mc":
+            config = tabular.MonteCarloConfig(episodes=episodes, seed=seed)
+            agent = tabular.train_monte_carlo(env, config, log_episode, **options)
+        else:
+            raise ValueError(f"unknown tabular algorithm {algorithm!r}")
+    finally:
+        episodes_log.close()
     (out / "config.json").write_text(json.dumps({algorithm: dataclasses.asdict(config)}, indent=2))
     model = out / "model.npz"
     agent.save(model)

@@ -3,7 +3,8 @@
 Both see the walker through a `Discretizer` (a handful of observation features, a few buckets
 each, flattened to one integer state) and choose from `DEFAULT_ACTIONS`, a short list of fixed
 4-vector torque commands. Plain numpy, no ROS and no torch; models are `.npz` files read with
-`allow_pickle=False`, so loading one never runs code.
+`allow_pickle=False`, so loading one never runs code. Training checkpoints are models with the
+training position added, RNG states as JSON text.
 """
 
 from __future__ import annotations
@@ -224,24 +225,18 @@ class _TabularAgent:
         eps = self.config.epsilon_end if epsilon is None else epsilon
         return self.actions[self.explore_index(self.discretizer(obs), eps)].copy()
 
+    def _model_arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "format": np.array(self.FORMAT),
+            "config": np.array(json.dumps(dataclasses.asdict(self.config))),
+            "discretizer": np.array(self.discretizer.to_json()),
+            "actions": self.actions,
+            **{name: getattr(self, name) for name in self.TABLES},
+        }
+
     def save(self, path: str | Path) -> None:
         """Write an `.npz` atomically: a crash leaves the old file or the new one."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        try:
-            with tmp.open("wb") as file:
-                np.savez(
-                    file,
-                    format=np.array(self.FORMAT),
-                    config=np.array(json.dumps(dataclasses.asdict(self.config))),
-                    discretizer=np.array(self.discretizer.to_json()),
-                    actions=self.actions,
-                    **{name: getattr(self, name) for name in self.TABLES},
-                )
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        _write_npz(Path(path), self._model_arrays())
 
     @classmethod
     def load(cls, path: str | Path) -> Any:
@@ -250,18 +245,10 @@ class _TabularAgent:
         Read with `allow_pickle=False`, so an object array in the file is an error, not code.
         """
         path = Path(path)
-        if not path.is_file():
-            raise ModelError(f"{path}: model file not found")
-        try:
-            loaded = np.load(path, allow_pickle=False)
-            if not isinstance(loaded, np.lib.npyio.NpzFile):
-                raise ModelError(f"{path}: not an .npz model file")
-            with loaded:
-                arrays = {name: loaded[name] for name in loaded.files}
-        except ModelError:
-            raise
-        except Exception as err:  # zipfile, OSError, ValueError (pickled arrays), ...
-            raise ModelError(f"{path}: cannot read model file ({type(err).__name__})") from None
+        return cls._from_arrays(path, _read_npz(path, "model"))
+
+    @classmethod
+    def _from_arrays(cls, path: Path, arrays: dict[str, np.ndarray]) -> Any:
         fmt = arrays.get("format")
         if fmt is None or fmt.dtype.kind != "U" or str(fmt) != cls.FORMAT:
             raise ModelError(f"{path}: not a {cls.FORMAT} model")
@@ -279,6 +266,86 @@ class _TabularAgent:
         except (KeyError, TypeError, ValueError) as err:
             raise ModelError(f"{path}: model does not match {cls.__name__}: {err}") from None
         return agent
+
+    def save_checkpoint(self, path: str | Path, env: gym.Env, episode: int, step: int) -> None:
+        """The model plus where training stands, written atomically: episodes done (which
+        also fixes the epsilon schedule), env steps, and the learner's and the env's numpy
+        RNG states as JSON text."""
+        _write_npz(
+            Path(path),
+            {
+                **self._model_arrays(),
+                "episode": np.array(episode, dtype=np.int64),
+                "step": np.array(step, dtype=np.int64),
+                "rng": np.array(json.dumps(self.rng.bit_generator.state)),
+                "env_rng": np.array(json.dumps(env.unwrapped.np_random.bit_generator.state)),
+            },
+        )
+
+    def resume(self, path: str | Path, env: gym.Env) -> tuple[int, int]:
+        """Take tables and RNG states from a checkpoint of this run's settings (any episode
+        count) and return (episode, step); ModelError (one line) on any bad checkpoint.
+
+        The run then goes on exactly as it would have, given an env whose episodes follow from
+        its RNG alone. BipedalWalker's Box2D world also keeps state across resets, so a fresh
+        env (a restarted process) gets the same terrain and start but can drift a few episodes
+        later; the same env object resumes exactly."""
+        path = Path(path)
+        arrays = _read_npz(path, "checkpoint")
+        saved = self._from_arrays(path, arrays)
+        changed = [
+            name
+            for name, value in dataclasses.asdict(saved.config).items()
+            if name != "episodes" and getattr(self.config, name) != value
+        ]
+        if saved.discretizer != self.discretizer:
+            changed.append("discretizer")
+        if not np.array_equal(saved.actions, self.actions):
+            changed.append("actions")
+        if changed:
+            raise ModelError(f"{path}: checkpoint of other settings ({', '.join(changed)})")
+        try:
+            counts = [arrays["episode"], arrays["step"]]
+            if any(c.shape != () or c.dtype.kind not in "iu" or c < 0 for c in counts):
+                raise ValueError("episode and step must be counts")
+            episode, step = (int(c) for c in counts)
+            self.rng.bit_generator.state = json.loads(str(arrays["rng"]))
+            env.unwrapped.np_random.bit_generator.state = json.loads(str(arrays["env_rng"]))
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
+            raise ModelError(
+                f"{path}: not a usable checkpoint ({type(err).__name__}: {err})"
+            ) from None
+        for name in self.TABLES:
+            setattr(self, name, getattr(saved, name))
+        return episode, step
+
+
+def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write arrays to `path` through a temporary file and os.replace."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with tmp.open("wb") as file:
+            np.savez(file, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _read_npz(path: Path, kind: str) -> dict[str, np.ndarray]:
+    """Every array of an `.npz` read with `allow_pickle=False`; ModelError (one line) if not."""
+    if not path.is_file():
+        raise ModelError(f"{path}: {kind} file not found")
+    try:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise ModelError(f"{path}: not an .npz {kind} file")
+        with loaded:
+            return {name: loaded[name] for name in loaded.files}
+    except ModelError:
+        raise
+    except Exception as err:  # zipfile, OSError, ValueError (pickled arrays), ...
+        raise ModelError(f"{path}: cannot read {kind} file ({type(err).__name__})") from None
 
 
 class QLearning(_TabularAgent):
@@ -351,7 +418,8 @@ class MonteCarlo(_TabularAgent):
 
 
 EpisodeCallback = Callable[[dict[str, Any]], None]
-"""Gets {"episode", "return" (the env's own reward), "length", "epsilon", "terminated"}."""
+"""Gets {"episode", "step" (env steps so far, a resumed run's included), "epsilon", "return"
+(the env's own reward), "length", "terminated", "fell"}."""
 
 
 def _training_reward(reward: float, terminated: bool, config: _TabularConfig) -> float:
@@ -362,9 +430,99 @@ def _training_reward(reward: float, terminated: bool, config: _TabularConfig) ->
 
 
 def _reset(env: gym.Env, episode: int, seed: int) -> np.ndarray:
-    """Seed the env once, on the first reset; later resets continue its RNG."""
+    """Seed the env once, on the first reset; later resets continue its RNG (which a resumed
+    run takes from its checkpoint)."""
     obs, _ = env.reset(seed=seed) if episode == 0 else env.reset()
     return obs
+
+
+def _outcome(total: float, length: int, terminated: bool, reward: float) -> dict[str, Any]:
+    return {
+        "return": total,
+        "length": length,
+        "terminated": bool(terminated),
+        "fell": bool(terminated) and reward == -100.0,
+    }
+
+
+def _qlearning_episode(
+    agent: QLearning, env: gym.Env, obs: np.ndarray, epsilon: float
+) -> dict[str, Any]:
+    """One epsilon-greedy episode, updating Q after every step."""
+    cfg, disc = agent.config, agent.discretizer
+    state = disc(obs)
+    total, length = 0.0, 0
+    while True:
+        action = agent.explore_index(state, epsilon)
+        obs, reward, terminated, truncated, _ = env.step(agent.actions[action])
+        next_state = disc(obs)
+        shaped = _training_reward(float(reward), terminated, cfg)
+        agent.update(state, action, shaped, next_state, terminated)
+        state = next_state
+        total += float(reward)
+        length += 1
+        if terminated or truncated or length == cfg.max_episode_steps:
+            return _outcome(total, length, terminated, float(reward))
+
+
+def _monte_carlo_episode(
+    agent: MonteCarlo, env: gym.Env, obs: np.ndarray, epsilon: float
+) -> dict[str, Any]:
+    """One epsilon-greedy episode, then its returns join the averages."""
+    cfg, disc = agent.config, agent.discretizer
+    states: list[int] = []
+    chosen: list[int] = []
+    rewards: list[float] = []
+    total = 0.0
+    while True:
+        state = disc(obs)
+        action = agent.explore_index(state, epsilon)
+        obs, reward, terminated, truncated, _ = env.step(agent.actions[action])
+        states.append(state)
+        chosen.append(action)
+        rewards.append(_training_reward(float(reward), terminated, cfg))
+        total += float(reward)
+        if terminated or truncated or len(rewards) == cfg.max_episode_steps:
+            break
+    agent.update_episode(states, chosen, rewards)
+    return _outcome(total, len(rewards), terminated, float(reward))
+
+
+StopCheck = Callable[[], bool]
+"""Asked before every episode; True ends training there (after a checkpoint)."""
+
+
+def _train(
+    agent: Any,
+    env: gym.Env,
+    play: Callable[[Any, gym.Env, np.ndarray, float], dict[str, Any]],
+    on_episode: EpisodeCallback | None,
+    checkpoint: str | Path | None,
+    checkpoint_interval: int,
+    should_stop: StopCheck,
+    log: Callable[[str], None],
+) -> Any:
+    """The episode loop of both learners. With `checkpoint`, training resumes from that file
+    when it exists and rewrites it every `checkpoint_interval` episodes and when it ends."""
+    if checkpoint_interval < 1:
+        raise ValueError("checkpoint_interval must be at least 1 episode")
+    cfg = agent.config
+    episode, step = 0, 0
+    if checkpoint is not None and Path(checkpoint).exists():
+        episode, step = agent.resume(checkpoint, env)
+        log(f"resumed from {checkpoint} at step {step}, episode {episode}")
+    while episode < cfg.episodes and not should_stop():
+        epsilon = cfg.epsilon(episode)
+        info = play(agent, env, _reset(env, episode, cfg.seed), epsilon)
+        step += info["length"]
+        if on_episode is not None:
+            on_episode({"episode": episode, "step": step, "epsilon": epsilon, **info})
+        episode += 1
+        if checkpoint is not None and episode % checkpoint_interval == 0:
+            agent.save_checkpoint(checkpoint, env, episode, step)
+    if checkpoint is not None:
+        agent.save_checkpoint(checkpoint, env, episode, step)
+    return agent
 
 
 def train_qlearning(
@@ -374,37 +532,24 @@ def train_qlearning(
     *,
     discretizer: Discretizer | None = None,
     actions: np.ndarray | None = None,
+    checkpoint: str | Path | None = None,
+    checkpoint_interval: int = 50,
+    should_stop: StopCheck = lambda: False,
+    log: Callable[[str], None] = print,
 ) -> QLearning:
-    """Train Q-learning online for `config.episodes` epsilon-greedy episodes of `env`."""
+    """Train Q-learning online for `config.episodes` epsilon-greedy episodes of `env`,
+    checkpointing and resuming as `_train` says."""
     agent = QLearning(config, discretizer, actions)
-    cfg, disc = agent.config, agent.discretizer
-    for episode in range(cfg.episodes):
-        state = disc(_reset(env, episode, cfg.seed))
-        epsilon = cfg.epsilon(episode)
-        total, length, terminated = 0.0, 0, False
-        while True:
-            action = agent.explore_index(state, epsilon)
-            obs, reward, terminated, truncated, _ = env.step(agent.actions[action])
-            next_state = disc(obs)
-            shaped = _training_reward(float(reward), terminated, cfg)
-            agent.update(state, action, shaped, next_state, terminated)
-            state = next_state
-            total += float(reward)
-            length += 1
-            if terminated or truncated or length == cfg.max_episode_steps:
-                break
-        if on_episode is not None:
-            on_episode(
-                {
-                    "episode": episode,
-                    "return": total,
-                    "length": length,
-                    "epsilon": epsilon,
-                    "terminated": bool(terminated),
-                    "fell": bool(terminated) and float(reward) == -100.0,
-                }
-            )
-    return agent
+    return _train(
+        agent,
+        env,
+        _qlearning_episode,
+        on_episode,
+        checkpoint,
+        checkpoint_interval,
+        should_stop,
+        log,
+    )
 
 
 def train_monte_carlo(
@@ -414,41 +559,25 @@ def train_monte_carlo(
     *,
     discretizer: Discretizer | None = None,
     actions: np.ndarray | None = None,
+    checkpoint: str | Path | None = None,
+    checkpoint_interval: int = 50,
+    should_stop: StopCheck = lambda: False,
+    log: Callable[[str], None] = print,
 ) -> MonteCarlo:
-    """Train Monte Carlo control for `config.episodes` epsilon-greedy episodes of `env`.
+    """Train Monte Carlo control for `config.episodes` epsilon-greedy episodes of `env`,
+    checkpointing and resuming as `_train` says.
 
     Episode 0 with epsilon_start 1.0 is the paper's random exploration; each finished episode
     adds its returns to the averages, and the policy is greedy on them from then on.
     """
     agent = MonteCarlo(config, discretizer, actions)
-    cfg, disc = agent.config, agent.discretizer
-    for episode in range(cfg.episodes):
-        obs = _reset(env, episode, cfg.seed)
-        epsilon = cfg.epsilon(episode)
-        states: list[int] = []
-        chosen: list[int] = []
-        rewards: list[float] = []
-        total, terminated = 0.0, False
-        while True:
-            state = disc(obs)
-            action = agent.explore_index(state, epsilon)
-            obs, reward, terminated, truncated, _ = env.step(agent.actions[action])
-            states.append(state)
-            chosen.append(action)
-            rewards.append(_training_reward(float(reward), terminated, cfg))
-            total += float(reward)
-            if terminated or truncated or len(rewards) == cfg.max_episode_steps:
-                break
-        agent.update_episode(states, chosen, rewards)
-        if on_episode is not None:
-            on_episode(
-                {
-                    "episode": episode,
-                    "return": total,
-                    "length": len(rewards),
-                    "epsilon": epsilon,
-                    "terminated": bool(terminated),
-                    "fell": bool(terminated) and float(reward) == -100.0,
-                }
-            )
-    return agent
+    return _train(
+        agent,
+        env,
+        _monte_carlo_episode,
+        on_episode,
+        checkpoint,
+        checkpoint_interval,
+        should_stop,
+        log,
+    )

@@ -20,7 +20,8 @@ SOURCES = ("local", "ros")
 
 class TrainerNode(Node):
     """Runs one training job; every finished episode is logged to CSV and published on
-    `trainer/progress`. TD3 checkpoints atomically and resumes from `output`."""
+    `trainer/progress`. Training checkpoints atomically (TD3 every `checkpoint_interval`
+    steps, the tabular learners every 50 episodes) and resumes from `output`."""
 
     def __init__(self, **kwargs):
         super().__init__("trainer", **kwargs)
@@ -89,7 +90,7 @@ class TrainerNode(Node):
             if self.algorithm == "td3":
                 model = self._train_td3(envs, out, stopped)
             else:
-                model = self._train_tabular(envs[0], out)
+                model = self._train_tabular(envs[0], out, stopped)
         finally:
             for env in envs:
                 env.close()
@@ -126,12 +127,22 @@ class TrainerNode(Node):
             shutil.copyfile(best, model)
         return model
 
-    def _train_tabular(self, env, out: Path) -> Path:
+    def _train_tabular(self, env, out: Path, stopped: Callable[[], bool]) -> Path:
         from walker_ros.training import train_tabular
 
-        return train_tabular(
-            self.algorithm, env, self.episodes, self.seed, out, self.publish_progress
-        )
+        try:
+            return train_tabular(
+                self.algorithm,
+                env,
+                self.episodes,
+                self.seed,
+                out,
+                self.publish_progress,
+                should_stop=stopped,
+                log=self.get_logger().info,
+            )
+        except ModelError as err:  # an unusable checkpoint in `output`
+            raise StartupError(str(err)) from None
 
 
 def main(args: list[str] | None = None) -> int:
