@@ -53,17 +53,18 @@ LIDAR_ANGLE_MIN = -math.pi / 2  # straight down, in LIDAR_FRAME
 LIDAR_ANGLE_INCREMENT = 1.5 / LIDAR_RAYS
 OBS_DIM, ACT_DIM = 24, 4
 
-# Reliable publishers match reliable and best-effort (sensor_data) subscribers alike; the
-# depth covers a lockstep burst so a recorder or a slow subscriber loses nothing.
+# Reliable publishers match reliable and best-effort (sensor_data) subscribers alike. KEEP_LAST
+# lets a reliable writer overwrite what a slow reader has not acknowledged: the depth covers
+# about a second of lockstep, so a recorder in another process loses nothing (100 lost some).
 STEP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=100,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
 COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=100,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
