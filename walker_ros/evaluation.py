@@ -156,18 +156,16 @@ def main(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         print("error: --episodes must be at least 1", file=sys.stderr)
         return 2
+    act = load_act(args.policy, args.model, args.seed)  # ModelError: one line in walker_ros.cli
     bar = tqdm(total=args.episodes, desc=f"{args.policy}", unit="ep", file=sys.stderr)
 
     def on_episode(index: int, episode_return: float, outcome: str, steps: int) -> None:
         bar.set_postfix_str(f"last {episode_return:.1f} ({outcome})")
         bar.update()
 
-    try:  # a ModelError becomes one line in walker_ros.cli
-        act = load_act(args.policy, args.model, args.seed)
-        run = evaluate_through_ros if args.through_ros else evaluate
+    run = evaluate_through_ros if args.through_ros else evaluate
+    with bar:
         result = run(act, args.episodes, args.seed, args.hardcore, on_episode)
-    finally:
-        bar.close()
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
