@@ -154,6 +154,7 @@ class SensorReading(NamedTuple):
 
 
 def sensor_reading(state: RobotState) -> SensorReading:
+    """The robot state in the contract's units and axes (REP 103, REP 117 for misses)."""
     pitch = -state.hull_angle
     ax, az = specific_force(state)
     vx, vz = state.hull_velocity
@@ -176,7 +177,7 @@ def _set_xyz(vector, values: tuple[float, float, float]) -> None:
 
 
 def fill_messages(msgs: SensorMessages, state: RobotState, t: Time) -> SensorMessages:
-    """Write one physics step into `msgs` in place (no allocations)."""
+    """Write one physics step into `msgs` in place (the frames and names stay)."""
     r = sensor_reading(state)
     joints = msgs.joint_states
     joints.header.stamp = t
