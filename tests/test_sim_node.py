@@ -1,6 +1,10 @@
 """The sim node in-process: it equals a plain Gymnasium env and survives bad input."""
 
+import os
 import resource
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -194,6 +198,27 @@ def test_policy_started_before_or_after_the_sim_gets_going(ros, policy_first):
         ros.spin_for(1.0)
         ros.add(PolicyNode, "random_policy", policy_act("random"))
     assert ros.spin_until(lambda: len(listener.rewards) > 100, timeout=20)
+
+
+def test_a_killed_and_restarted_sim_gets_the_running_policy_going_again(ros):
+    """The sim process dies mid-episode (SIGKILL) and a new sim, whose stamps start over,
+    takes its place: the policy that kept running answers it."""
+    policy = ros.add(PolicyNode, "random_policy", policy_act("random"))
+    walker_ros = Path(sys.executable).with_name("walker-ros")
+    sim_process = subprocess.Popen(
+        [str(walker_ros), "sim", "--ros-args", "-p", "mode:=lockstep", "--log-level", "warn"],
+        env={**os.environ, "ROS_DOMAIN_ID": str(ros.domain_id)},
+    )
+    try:
+        assert ros.spin_until(lambda: policy.steps > 200, timeout=30)
+    finally:
+        sim_process.kill()
+        sim_process.wait(timeout=10)
+    ros.spin_for(0.3)
+    before = policy.steps
+    sim = ros.add(SimNode, parameter_overrides=lockstep(resend_period=0.2))
+    assert ros.spin_until(lambda: sim.physics_steps > 200)
+    assert policy.steps >= before + 200
 
 
 def test_realtime_holds_commands_then_times_out(ros):
