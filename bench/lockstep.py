@@ -19,17 +19,22 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np
 import rclpy
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
+from walker_ros.nodes.spin import spin_until_done
 from walker_ros.walker_env import WalkerSim, make_env
 
 DOMAIN_ID = 91
+STEADY = RosClock(clock_type=ClockType.STEADY_TIME)
 
 
 def raw_gymnasium(seconds: float) -> float:
@@ -91,8 +96,7 @@ def messages_only(seconds: float) -> float:
             executor.spin_once(timeout_sec=0.1)
         on_command(b"")
         start_loops, start = loops[0], time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            executor.spin_once(timeout_sec=0.1)
+        spin_for(executor, sim, seconds)
         return (loops[0] - start_loops) / (time.perf_counter() - start)
     finally:
         executor.shutdown()
@@ -101,13 +105,20 @@ def messages_only(seconds: float) -> float:
         context.try_shutdown()
 
 
+def spin_for(executor, node, seconds: float) -> None:
+    """Spin as the executables do (`spin_until_done`) until a timer of `seconds` fires."""
+    done = Future()
+    timer = node.create_timer(seconds, lambda: done.done() or done.set_result(True), clock=STEADY)
+    spin_until_done(executor, done, node.context)
+    node.destroy_timer(timer)
+
+
 def spin_and_count(executor, policy: PolicyNode, seconds: float, warmup: float = 2.0) -> float:
-    deadline = time.perf_counter() + warmup
-    while time.perf_counter() < deadline or policy.steps == 0:
-        executor.spin_once(timeout_sec=0.1)
+    spin_for(executor, policy, warmup)
+    while policy.steps == 0:
+        spin_for(executor, policy, 0.5)
     start_steps, start = policy.steps, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        executor.spin_once(timeout_sec=0.1)
+    spin_for(executor, policy, seconds)
     return (policy.steps - start_steps) / (time.perf_counter() - start)
 
 

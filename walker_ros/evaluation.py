@@ -93,10 +93,11 @@ def evaluate_through_ros(
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
+    from rclpy.task import Future
 
     from walker_ros.nodes.policy import PolicyNode
     from walker_ros.nodes.sim import SimNode
-    from walker_ros.nodes.spin import keep_discovery_local
+    from walker_ros.nodes.spin import keep_discovery_local, spin_until_done
 
     keep_discovery_local()
     namespace = f"/walker_ros_eval_{os.getpid()}"  # other walkers in this domain stay apart
@@ -105,6 +106,7 @@ def evaluate_through_ros(
     executor = EventsExecutor(context=context)
     result = Evaluation()
     nodes = []
+    done = Future()
 
     def on_message(msg: DiagnosticArray) -> None:
         summary = contract.episode_summary(msg)
@@ -112,6 +114,8 @@ def evaluate_through_ros(
             result.add(summary.episode_return, summary.outcome, summary.steps)
             if on_episode is not None:
                 on_episode(summary.index, summary.episode_return, summary.outcome, summary.steps)
+        if len(result.returns) == episodes and not done.done():
+            done.set_result(True)
 
     try:
         policy_node = PolicyNode(
@@ -129,8 +133,7 @@ def evaluate_through_ros(
         nodes.append(SimNode(context=context, namespace=namespace, parameter_overrides=params))
         for node in nodes:
             executor.add_node(node)
-        while len(result.returns) < episodes and context.ok():
-            executor.spin_once(timeout_sec=0.1)
+        spin_until_done(executor, done, context)
     finally:
         executor.shutdown()
         for node in nodes:

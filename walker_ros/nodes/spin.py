@@ -8,10 +8,12 @@ import sys
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 
 class StartupError(Exception):
@@ -21,6 +23,14 @@ class StartupError(Exception):
 def keep_discovery_local() -> None:
     """DDS discovery stays on this machine unless the user chose otherwise."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def spin_until_done(executor: Executor, done: Future, context: Context | None = None) -> None:
+    """Spin until `done` completes or the context shuts down, in EventsExecutor's own C++ loop
+    (7% more lockstep steps/s than spin_once called from Python). Its timeout returns only when
+    idle; a signal handler runs inside the next callback, a timer's at the latest."""
+    while not done.done() and rclpy.ok(context=context):
+        executor.spin_until_future_complete(done, timeout_sec=0.1)
 
 
 def run(
@@ -33,25 +43,29 @@ def run(
     `work(node, stopped)` replaces spinning for a node with a job of its own (the trainer):
     it runs until done or until `stopped()` turns true.
 
-    Signals only raise a flag that the loop checks between callbacks, so a callback is never
-    cut off halfway (rclpy's own handler would invalidate the context under a publish).
-    EventsExecutor.spin() ignores timers and signals in these wheels: spin_once in a loop.
+    Signals only complete a future that the executor checks between callbacks, so a callback
+    is never cut off halfway (rclpy's own handler would invalidate the context under a
+    publish). EventsExecutor.spin() ignores timers and signals in these wheels.
     """
     keep_discovery_local()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
+    stop = Future()
+
+    def on_signal(signum: int, frame) -> None:
+        if not stop.done():
+            stop.set_result(signum)
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: stop.append(signum))
+        signal.signal(sig, on_signal)
     node = None
     try:
         node = make_node()
         if work is not None:
-            work(node, lambda: bool(stop))
+            work(node, stop.done)
             return 0
         executor = EventsExecutor()
         executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        spin_until_done(executor, stop)
     except StartupError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
