@@ -268,16 +268,16 @@ def effort_to_action(efforts) -> tuple[np.ndarray, bool]:
     """Env action from 4 efforts in N*m, and whether any was clipped to +-80 N*m."""
     if len(efforts) != ACT_DIM:  # plain floats: numpy costs more than the rest of it here
         raise CommandError(f"expected {ACT_DIM} efforts, got {len(efforts)}")
-    if not all(math.isfinite(e) for e in efforts):
+    values = [float(e) for e in efforts]
+    if not all(map(math.isfinite, values)):
         raise CommandError("efforts must be finite numbers")
-    clipped = [min(max(float(e), -MAX_EFFORT), MAX_EFFORT) for e in efforts]
-    action = np.array(clipped, dtype=np.float64) / MAX_EFFORT
-    return action.astype(np.float32), any(c != e for c, e in zip(clipped, efforts))
+    clipped = [min(max(e, -MAX_EFFORT), MAX_EFFORT) for e in values]
+    return np.array([e / MAX_EFFORT for e in clipped], dtype=np.float32), clipped != values
 
 
 def action_to_effort(action: np.ndarray) -> list[float]:
     """4 efforts in N*m for an env action in [-1, 1]."""
-    return [min(max(float(a), -1.0), 1.0) * MAX_EFFORT for a in action]
+    return [min(max(a, -1.0), 1.0) * MAX_EFFORT for a in np.asarray(action).tolist()]
 
 
 @dataclass(frozen=True)
