@@ -19,22 +19,18 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np
 import rclpy
-from rclpy.clock import Clock as RosClock
-from rclpy.clock import ClockType
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
-from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
-from walker_ros.nodes.spin import spin_until_done
+from walker_ros.nodes.spin import spin_for
 from walker_ros.walker_env import WalkerSim, make_env
 
 DOMAIN_ID = 91
-STEADY = RosClock(clock_type=ClockType.STEADY_TIME)
 
 
 def raw_gymnasium(seconds: float) -> float:
@@ -103,14 +99,6 @@ def messages_only(seconds: float) -> float:
         for node in (sim, policy):
             node.destroy_node()
         context.try_shutdown()
-
-
-def spin_for(executor, node, seconds: float) -> None:
-    """Spin as the executables do (`spin_until_done`) until a timer of `seconds` fires."""
-    done = Future()
-    timer = node.create_timer(seconds, lambda: done.done() or done.set_result(True), clock=STEADY)
-    spin_until_done(executor, done, node.context)
-    node.destroy_timer(timer)
 
 
 def spin_and_count(executor, policy: PolicyNode, seconds: float, warmup: float = 2.0) -> float:

@@ -28,6 +28,7 @@ from walker_ros import bags, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.nodes.sim import SimNode
+from walker_ros.nodes.spin import spin_for
 
 DOMAIN_ID = 92
 SENSORS = [contract.JOINT_STATES, contract.IMU, contract.TWIST, contract.SCAN, *contract.CONTACTS]
@@ -41,12 +42,6 @@ class Driver(PolicyNode):
     def on_observation(self, t, msgs):
         if not self.stopped:
             super().on_observation(t, msgs)
-
-
-def spin_for(executor, seconds):
-    deadline = time.perf_counter() + seconds
-    while time.perf_counter() < deadline:
-        executor.spin_once(timeout_sec=0.1)
 
 
 def spin_until(executor, done, timeout=30.0):
@@ -92,20 +87,20 @@ def loop(seconds: float, bag: Path | None, storage: str, process: bool) -> dict:
             spin_until(executor, lambda: driver.commands.get_subscription_count() >= 2)
             sim.publish_sensors()  # the first observation again, now that all are listening
         spin_until(executor, lambda: driver.steps > 0)
-        spin_for(executor, 1.0)  # warm-up
+        spin_for(executor, sim, 1.0)  # warm-up
         steps0, wall0, cpu0 = sim.physics_steps, time.perf_counter(), time.process_time()
-        spin_for(executor, seconds)
+        spin_for(executor, sim, seconds)
         steps = sim.physics_steps - steps0
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         driver.stopped = True
         last = -1
         while last != sim.physics_steps:  # commands in flight still step the sim
             last = sim.physics_steps
-            spin_for(executor, 0.3)
+            spin_for(executor, sim, 0.3)
         if recorder is not None:
             recorder.close()
         if child is not None:
-            spin_for(executor, 1.0)  # the recorder process catches up
+            spin_for(executor, sim, 1.0)  # the recorder process catches up
             child.terminate()
             child.wait(timeout=20)
         result = {"rate": steps / wall, "cpu_us": 1e6 * cpu / steps}

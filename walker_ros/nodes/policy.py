@@ -7,17 +7,14 @@ from collections.abc import Callable
 from functools import partial
 from typing import ClassVar
 
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.agents.errors import ModelError
 from walker_ros.models import default_model
-from walker_ros.nodes.spin import StartupError, run
+from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 from walker_ros.policies import Act, load_act
-
-STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 class StampSync:

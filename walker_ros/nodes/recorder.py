@@ -10,7 +10,6 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
@@ -27,7 +26,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from walker_ros import bags, contract
-from walker_ros.nodes.spin import StartupError, run
+from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 
 # The contract's topics: subscribed at once, so not even the sim's first observation is lost.
 KNOWN_TYPES = {
@@ -49,7 +48,6 @@ DEFAULT_TOPICS = list(KNOWN_TYPES)
 DEPTH = 1000  # per topic: a lockstep burst while the disk is slow must not drop any
 DISCOVERY_PERIOD = 0.5  # s, looking for topics not seen yet
 FLUSH_PERIOD = 1.0  # s: at most this much is lost to a SIGKILL (then `walker-ros bag reindex`)
-STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 def default_output() -> str:

@@ -8,8 +8,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock as RosClock
-from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -19,7 +17,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from walker_ros import cdr, contract, visualization
-from walker_ros.nodes.spin import StartupError, run
+from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 from walker_ros.walker_env import DT, Step, WalkerSim
 
 MODES = ("realtime", "lockstep")
@@ -100,11 +98,10 @@ class SimNode(Node):
         self.last_action = np.zeros(contract.ACT_DIM, dtype=np.float32)
         self.last_command_time = -np.inf
         # Steady clock: with use_sim_time the sim must not pace itself by its own /clock.
-        steady = RosClock(clock_type=ClockType.STEADY_TIME)
         if self.mode == "realtime":
-            self.create_timer(DT / self.real_time_factor, self.on_tick, clock=steady)
+            self.create_timer(DT / self.real_time_factor, self.on_tick, clock=STEADY_CLOCK)
         else:
-            self.create_timer(self.resend_period, self.on_resend_check, clock=steady)
+            self.create_timer(self.resend_period, self.on_resend_check, clock=STEADY_CLOCK)
         self.get_logger().info(f"sim ready: mode={self.mode}, seed={self.seed}")
 
     # Episodes

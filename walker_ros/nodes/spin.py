@@ -8,12 +8,15 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+
+STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 class StartupError(Exception):
@@ -31,6 +34,16 @@ def spin_until_done(executor: Executor, done: Future, context: Context | None = 
     idle; a signal handler runs inside the next callback, a timer's at the latest."""
     while not done.done() and rclpy.ok(context=context):
         executor.spin_until_future_complete(done, timeout_sec=0.1)
+
+
+def spin_for(executor: Executor, node: Node, seconds: float) -> None:
+    """`spin_until_done` for `seconds` (a steady timer of `node` ends it)."""
+    done = Future()
+    timer = node.create_timer(
+        seconds, lambda: done.done() or done.set_result(True), clock=STEADY_CLOCK
+    )
+    spin_until_done(executor, done, node.context)
+    node.destroy_timer(timer)
 
 
 def run(
