@@ -10,6 +10,15 @@ from walker_ros import bags
 NAMESPACE_HELP = "namespace of the walker to read when the bag holds several (e.g. /w1)"
 
 
+def add_mode_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--mode",
+        choices=bags.MODES,
+        default="lockstep",
+        help="how the sim ran: lockstep (one step per command) or realtime (held commands)",
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     verbs = parser.add_subparsers(dest="bag_verb", required=True, metavar="VERB")
 
@@ -26,12 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     export.add_argument("path", metavar="PATH", help="bag folder")
     export.add_argument("out", metavar="OUT", help="output file (.npz is added if missing)")
     export.add_argument("--namespace", default=None, help=NAMESPACE_HELP)
-    export.add_argument(
-        "--mode",
-        choices=bags.MODES,
-        default="lockstep",
-        help="how the sim ran: lockstep (one step per command) or realtime (held commands)",
-    )
+    add_mode_argument(export)
     export.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
 
     plot = verbs.add_parser("plot", help="returns per episode and one episode's joint angles")
@@ -74,12 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="frame size as a fraction of the env's 600x400 (default: 0.5)",
     )
     render.add_argument("--namespace", default=None, help=NAMESPACE_HELP)
-    render.add_argument(
-        "--mode",
-        choices=bags.MODES,
-        default="lockstep",
-        help="how the sim ran: lockstep (one step per command) or realtime (held commands)",
-    )
+    add_mode_argument(render)
     render.add_argument("--overwrite", action="store_true", help="replace OUT.gif if it exists")
 
     reindex = verbs.add_parser(

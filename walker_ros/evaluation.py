@@ -51,7 +51,8 @@ class Evaluation:
 
 
 def sensed(step) -> np.ndarray:
-    """The observation as a policy node rebuilds it from the sim's messages."""
+    """The observation rebuilt from the sim's messages (what a policy node reads from their
+    bytes: tests/test_cdr.py checks the two readings are equal)."""
     return contract.to_observation(contract.to_messages(step.state, contract.stamp(0)))
 
 
