@@ -375,14 +375,14 @@ def test_render_refuses_a_replay_that_differs_from_the_bag(recording, tmp_path, 
     report = bags.episodes(out)
     result = bags.transitions(out)
     result.action[10] = -result.action[10]  # step 11 of episode 0 took another action
-    monkeypatch.setattr(bags, "transitions", lambda *args: result)
+    monkeypatch.setattr(bags.rendering, "transitions", lambda *args: result)
     with pytest.raises(bags.BagError, match=r"^episode 0 of .* does not replay: step \d+ gives"):
         bags.render_bag_episode(out, tmp_path / "e1.gif", episode=1)
     monkeypatch.undo()
 
     other_seed = [dataclasses.replace(r, seed=r.seed + 1) for r in report.rows]
     moved = bags.EpisodeReport(report.namespace, tuple(other_seed))
-    monkeypatch.setattr(bags, "episodes", lambda *args: moved)
+    monkeypatch.setattr(bags.rendering, "episodes", lambda *args: moved)
     with pytest.raises(bags.BagError, match="since the sim was seeded"):
         bags.render_bag_episode(out, tmp_path / "e0.gif")
     assert not (tmp_path / "e0.gif").exists() and not (tmp_path / "e1.gif").exists()
