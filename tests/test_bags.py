@@ -16,12 +16,13 @@ from mcap_ros2.decoder import DecoderFactory
 from PIL import Image
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 
 from walker_ros import bag_cli, bags, cli, contract, render
 from walker_ros.evaluation import evaluate
 from walker_ros.nodes.policy import PolicyNode, policy_act
-from walker_ros.nodes.recorder import KNOWN_TYPES, RecorderNode
+from walker_ros.nodes.recorder import RecorderNode, type_name
 from walker_ros.nodes.sim import SimNode
 from walker_ros.policies import load_act
 from walker_ros.walker_env import make_env
@@ -36,7 +37,7 @@ class Counting(Node):
     def __init__(self, **kwargs):
         super().__init__("counting", **kwargs)
         self.counts = Counter()
-        for name, cls in KNOWN_TYPES.items():
+        for name, cls in contract.TOPIC_TYPES.items():
             topic = self.resolve_topic_name(name)
             self.create_subscription(
                 cls, name, lambda m, t=topic: self.counts.update([t]), RecorderNode.known_qos()
@@ -184,6 +185,90 @@ def test_info_prints_what_ros2_bag_info_prints(recording):
     topic_lines = [line for line in lines if "Topic: " in line]
     assert all(line.index("Topic: ") == 19 for line in topic_lines)
     assert lines[5].startswith("Duration:          ") and lines[5].endswith("s")
+
+
+def test_info_says_a_recording_from_the_sims_first_step_is_complete(recording, capsys):
+    out, physics_steps, _ = recording
+    assert bags.step_coverage(out) == (bags.StepCoverage("", physics_steps, ()),)
+    assert bags.info(out).log_time == bags.RECEIVE_TIME
+    assert cli.main(["bag", "info", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[-2:] == [
+        "Log time:          receive_time",
+        f"Walker /:          sim steps 1-{physics_steps}, complete",
+    ]
+
+
+def sensor_bytes(step: int) -> list[tuple[str, bytes]]:
+    """The six sensor messages of `step` (relative topic, CDR bytes)."""
+    msgs = contract.new_messages()
+    frames = [msgs.joint_states, msgs.imu, msgs.twist, msgs.scan, *msgs.contacts]
+    for msg in frames:
+        msg.header.stamp = contract.stamp(step)
+    topics = [topic for _, _, topic in contract.SENSOR_TOPICS]
+    return [(topic, serialize_message(msg)) for topic, msg in zip(topics, frames)]
+
+
+def test_info_names_the_missing_steps_of_an_incomplete_bag(tmp_path, capsys):
+    """/w1 starts at step 4, lost steps 9-10, and one message of step 15; /w2 is complete. The
+    bag is logged in sim time, which reindex finds again from the data alone."""
+    out = tmp_path / "gaps"
+    with bags.BagWriter(out, log_time=bags.SIM_TIME) as writer:
+        connections = {
+            f"{ns}/{topic}": writer.add_topic(f"{ns}/{topic}", type_name(cls))
+            for ns in ("/w1", "/w2")
+            for _, cls, topic in contract.SENSOR_TOPICS
+        }
+        for step in range(1, 21):
+            for topic, data in sensor_bytes(step):
+                t = step * bags.STEP_NS
+                writer.write(connections[f"/w2/{topic}"], t, data)
+                if step >= 4 and step not in (9, 10) and (step, topic) != (15, contract.SCAN):
+                    writer.write(connections[f"/w1/{topic}"], t, data)
+    expected = (
+        bags.StepCoverage("/w1", 20, ((1, 3), (9, 10), (15, 15))),
+        bags.StepCoverage("/w2", 20, ()),
+    )
+    assert bags.step_coverage(out) == expected
+    assert [c.complete for c in expected] == [False, True]
+    assert cli.main(["bag", "info", str(out)]) == 0
+    assert capsys.readouterr().out.splitlines()[-3:] == [
+        "Log time:          sim_time",
+        "Walker /w1:        sim steps 1-20, incomplete: missing steps 1-3, 9-10, 15",
+        "Walker /w2:        sim steps 1-20, complete",
+    ]
+    (out / "metadata.yaml").unlink()
+    assert bags.reindex(out).log_time == bags.SIM_TIME
+    assert bags.step_coverage(out) == expected
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_sim_time_bags_log_each_message_at_the_sim_time_it_carries(ros, tmp_path, storage):
+    """Stamped messages at their stamp, /clock at its value, reward and commands at the latest
+    of those; the bag order still pairs every step (ties keep the order of arrival)."""
+    out = tmp_path / "sim_time"
+    sim, published = record_run(ros, out, episodes=1, storage=storage, use_sim_time=True)
+    info = bags.info(out)
+    assert info.log_time == bags.SIM_TIME
+    assert info.start_ns == bags.STEP_NS  # step 1, the reset observation: not 1 ns
+    assert info.end_ns == sim.physics_steps * bags.STEP_NS
+    latest, counts = None, Counter()
+    with AnyReader([out]) as reader:
+        for connection, t, raw in reader.messages():
+            counts[connection.topic] += 1
+            msg = reader.deserialize(raw, connection.msgtype)
+            if bags.starts_with_stamp(connection.msgtype):
+                stamp = msg.clock if connection.topic == "/clock" else msg.header.stamp
+                assert t == contract.stamp_ns(stamp), connection.topic
+                latest = t
+            else:
+                assert t == latest, connection.topic
+    assert counts == published
+    (row,) = bags.episodes(out).rows
+    result = bags.transitions(out)
+    assert result.skipped == 0 and len(result) == row.steps == sim.physics_steps - 2
+    assert result.reward.sum() == pytest.approx(row.episode_return, abs=1e-9)
+    assert bags.step_coverage(out) == (bags.StepCoverage("", sim.physics_steps, ()),)
 
 
 def test_episodes_and_the_cli(recording, tmp_path, capsys):

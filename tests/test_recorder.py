@@ -1,4 +1,5 @@
-"""The recorder node: refuses to overwrite, finds topics that appear later, closes the bag on
+"""The recorder node: refuses to overwrite, subscribes to the contract's topics at start-up and
+finds other topics that appear later, logs sim time with use_sim_time, closes the bag on
 SIGINT/SIGTERM, and leaves a bag that `reindex` repairs after a SIGKILL."""
 
 from __future__ import annotations
@@ -17,11 +18,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
-from std_msgs.msg import String
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, String
 
-from walker_ros import bags
+from walker_ros import bags, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
-from walker_ros.nodes.recorder import RecorderNode
+from walker_ros.nodes.recorder import RecorderNode, type_name
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
 
@@ -90,6 +93,128 @@ def test_topics_that_appear_later_are_found_with_their_qos(ros, tmp_path):
             reader.deserialize(raw, connection.msgtype).data for _, _, raw in reader.messages()
         ]
     assert texts == [f"hello {i}" for i in range(20)]
+
+
+def test_the_contract_topics_are_subscribed_at_start_up_with_their_types(ros, tmp_path):
+    recorder = ros.add(
+        RecorderNode, parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))]
+    )
+    expected = {
+        recorder.resolve_topic_name(name): type_name(cls)
+        for name, cls in contract.TOPIC_TYPES.items()
+    }
+    assert recorder.subscribed == expected  # before any spin: nothing waited to be discovered
+    graph = ros.add(Node, "graph")
+    for name, msgtype in expected.items():
+        assert not graph.get_publishers_info_by_topic(name)
+        assert ros.spin_until(
+            lambda n=name, t=msgtype: (
+                [(i.node_name, i.topic_type) for i in graph.get_subscriptions_info_by_topic(n)]
+                == [("recorder", t)]
+            ),
+            timeout=10,
+        ), name
+    recorder.close()
+
+
+# A run in another process that starts once the recorder's subscriptions matched (what the
+# sim does when told to wait for the recorder): steps 1..N of the sensors, /clock and reward.
+STEPPER = """
+import sys, time
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+from walker_ros import contract
+
+rclpy.init()
+node = Node("stepper")
+qos = contract.STEP_QOS
+sensors = [node.create_publisher(cls, topic, qos) for _, cls, topic in contract.SENSOR_TOPICS]
+clock = node.create_publisher(Clock, contract.CLOCK, qos)
+reward = node.create_publisher(Float64, contract.REWARD, qos)
+pubs = [clock, *sensors, reward]
+while not all(p.get_subscription_count() for p in pubs):
+    time.sleep(0.01)
+msgs = contract.new_messages()
+frames = [msgs.joint_states, msgs.imu, msgs.twist, msgs.scan, *msgs.contacts]
+for k in range(1, int(sys.argv[1]) + 1):
+    t = contract.stamp(k)
+    clock.publish(Clock(clock=t))
+    for pub, msg in zip(sensors, frames):
+        msg.header.stamp = t
+        pub.publish(msg)
+    reward.publish(Float64(data=float(k)))
+assert all(p.wait_for_all_acked(Duration(seconds=20)) for p in pubs)
+"""
+
+
+@pytest.mark.parametrize("sim_time", [False, True])
+def test_a_run_started_once_the_recorder_is_ready_is_recorded_from_its_first_step(
+    ros, tmp_path, sim_time
+):
+    """Across processes, in receive time and in sim time; `bag info` says the bag is complete."""
+    out, steps = tmp_path / "run", 200
+    params = [Parameter("output", value=str(out)), Parameter("use_sim_time", value=sim_time)]
+    recorder = ros.add(RecorderNode, parameter_overrides=params)
+    env = {**os.environ, "ROS_DOMAIN_ID": str(ros.domain_id)}
+    stepper = subprocess.Popen([sys.executable, "-c", STEPPER, str(steps)], env=env)
+    try:
+        assert ros.spin_until(lambda: recorder.writer.messages == 8 * steps, timeout=60)
+        assert stepper.wait(timeout=30) == 0
+    finally:
+        if stepper.poll() is None:
+            stepper.kill()
+    recorder.close()
+    (coverage,) = bags.step_coverage(out)
+    assert coverage.complete and coverage.last == steps
+    assert bags.info(out).log_time == (bags.SIM_TIME if sim_time else bags.RECEIVE_TIME)
+    with AnyReader([out]) as reader:
+        (joints,) = [c for c in reader.connections if c.topic == "/joint_states"]
+        _, t, raw = next(reader.messages(connections=[joints]))
+        stamp = contract.stamp_ns(reader.deserialize(raw, joints.msgtype).header.stamp)
+    assert stamp == contract.stamp_ns(contract.stamp(1))
+    assert (t == stamp) == sim_time
+
+
+def test_sim_time_log_times_before_and_after_the_first_clock(ros, tmp_path):
+    """Header stamps and /clock values are the log times; a message without a stamp gets the
+    latest one received (0 before the first), never 1 ns, 2 ns, ..."""
+    out = tmp_path / "sim_time"
+    params = [Parameter("output", value=str(out)), Parameter("use_sim_time", value=True)]
+    recorder = ros.add(RecorderNode, parameter_overrides=params)
+    node = ros.add(Node, "publisher")
+    qos = contract.STEP_QOS
+    reward = node.create_publisher(Float64, contract.REWARD, qos)
+    clock = node.create_publisher(Clock, contract.CLOCK, qos)
+    joints = node.create_publisher(JointState, contract.JOINT_STATES, qos)
+    commands = node.create_publisher(Float64MultiArray, contract.COMMANDS, qos)
+    joint_states = contract.new_messages().joint_states
+    joint_states.header.stamp = contract.stamp(350)  # 7 s
+    sent = [
+        (reward, Float64(data=1.0)),
+        (clock, Clock(clock=contract.stamp(250))),  # 5 s
+        (reward, Float64(data=2.0)),
+        (joints, joint_states),
+        (commands, Float64MultiArray(data=[0.0] * 4)),
+    ]
+    for n, (pub, msg) in enumerate(sent, 1):
+        assert ros.spin_until(lambda p=pub: p.get_subscription_count() > 0, timeout=10)
+        pub.publish(msg)
+        assert ros.spin_until(lambda n=n: recorder.writer.messages == n, timeout=10)
+    recorder.close()
+    with AnyReader([out]) as reader:
+        logged = [(c.topic, t) for c, t, _ in reader.messages()]
+    seconds = 1_000_000_000
+    assert logged == [
+        ("/reward", 0),
+        ("/clock", 5 * seconds),
+        ("/reward", 5 * seconds),
+        ("/joint_states", 7 * seconds),
+        ("/effort_controller/commands", 7 * seconds),
+    ]
+    assert bags.info(out).log_time == bags.SIM_TIME
 
 
 class Process:
@@ -180,6 +305,7 @@ def test_after_sigkill_reindex_recovers_the_flushed_messages(ros, tmp_path):
         bags.info(out)
     info = bags.reindex(out)
     assert 400 < info.count("/joint_states") <= sim.physics_steps + 1  # + 1: the resend
+    assert info.log_time == bags.RECEIVE_TIME  # found from the data
     with AnyReader([out]) as reader:
         for connection, _, raw in reader.messages():
             reader.deserialize(raw, connection.msgtype)

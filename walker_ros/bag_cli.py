@@ -22,7 +22,9 @@ def add_mode_argument(parser: argparse.ArgumentParser) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     verbs = parser.add_subparsers(dest="bag_verb", required=True, metavar="VERB")
 
-    info = verbs.add_parser("info", help="what `ros2 bag info` prints")
+    info = verbs.add_parser(
+        "info", help="what `ros2 bag info` prints, and whether every sim step is in the bag"
+    )
     info.add_argument("path", metavar="PATH", help="bag folder")
 
     episodes = verbs.add_parser("episodes", help="one row per recorded episode, and a summary")
@@ -90,7 +92,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     try:
         if args.bag_verb == "info":
-            print(bags.format_info(bags.info(args.path)), end="")
+            steps = bags.step_coverage(args.path)
+            print(bags.format_info(bags.info(args.path), steps), end="")
         elif args.bag_verb == "episodes":
             print(bags.format_episodes(bags.episodes(args.path, args.namespace)), end="")
         elif args.bag_verb == "export":

@@ -17,7 +17,10 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Imu, JointState, LaserScan, Range
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
+from std_msgs.msg import Float64, Float64MultiArray
+from visualization_msgs.msg import MarkerArray
 
 from walker_ros.walker_env import DT, RobotState, specific_force
 
@@ -99,6 +102,17 @@ SENSOR_TOPICS = (
     ("contact_1", Range, CONTACTS[0]),
     ("contact_2", Range, CONTACTS[1]),
 )
+# Every topic of the contract and its type: what a recorder subscribes to before any publisher.
+TOPIC_TYPES = {
+    **{topic: cls for _, cls, topic in SENSOR_TOPICS},
+    REWARD: Float64,
+    EPISODE: DiagnosticArray,
+    CLOCK: Clock,
+    COMMANDS: Float64MultiArray,
+    MARKERS: MarkerArray,
+    CAMERA: Image,
+    TRAINER_PROGRESS: DiagnosticArray,
+}
 
 
 @dataclass

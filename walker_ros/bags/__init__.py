@@ -28,16 +28,38 @@ from walker_ros.bags.dataset import (
     transitions,
 )
 from walker_ros.bags.plotting import plot
-from walker_ros.bags.reading import BagInfo, TopicInfo, format_info, info
+from walker_ros.bags.reading import (
+    BagInfo,
+    StepCoverage,
+    TopicInfo,
+    format_info,
+    format_steps,
+    info,
+    step_coverage,
+)
 from walker_ros.bags.rendering import REWARD_ATOL, render_bag_episode
 from walker_ros.bags.repair import SUFFIXES, ZSTD_MAGIC, reindex
-from walker_ros.bags.writing import COMPRESSIONS, STORAGES, BagWriter, SplitWriter
+from walker_ros.bags.writing import (
+    COMPRESSIONS,
+    LOG_TIME_KEY,
+    LOG_TIMES,
+    RECEIVE_TIME,
+    SIM_TIME,
+    STORAGES,
+    BagWriter,
+    SplitWriter,
+    starts_with_stamp,
+)
 
 __all__ = [
     "COMPRESSIONS",
+    "LOG_TIMES",
+    "LOG_TIME_KEY",
     "MODES",
     "OUTCOME_TERMINATES",
+    "RECEIVE_TIME",
     "REWARD_ATOL",
+    "SIM_TIME",
     "STEP_NS",
     "STORAGES",
     "SUFFIXES",
@@ -48,16 +70,20 @@ __all__ = [
     "EpisodeReport",
     "EpisodeRow",
     "SplitWriter",
+    "StepCoverage",
     "TopicInfo",
     "Transitions",
     "episodes",
     "export",
     "format_episodes",
     "format_info",
+    "format_steps",
     "info",
     "plot",
     "reindex",
     "render_bag_episode",
+    "starts_with_stamp",
+    "step_coverage",
     "transitions",
     "typestore",
     "with_suffix",

@@ -1,17 +1,20 @@
-"""Reading bags: what `ros2 bag info` reports, and the walker's topics found by name."""
+"""Reading bags: what `ros2 bag info` reports, whether every sim step is in, and the walker's
+topics found by their contract names."""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 from rosbags.interfaces import Connection
 from ruamel.yaml import YAML, YAMLError
 
-from walker_ros.bags.common import BagError, typestore
+from walker_ros.bags.common import STEP_NS, BagError, typestore
+from walker_ros.bags.writing import LOG_TIME_KEY
 
 
 def _bag_dir(path: str | Path) -> Path:
@@ -59,6 +62,7 @@ class BagInfo:
     messages: int
     topics: tuple[TopicInfo, ...]
     compression: str = ""
+    log_time: str = ""  # custom_data[LOG_TIME_KEY]: receive_time or sim_time ("": not said)
 
     @property
     def end_ns(self) -> int:
@@ -98,6 +102,7 @@ def info(path: str | Path) -> BagInfo:
             messages=int(meta["message_count"]),
             topics=topics,
             compression=meta.get("compression_format") or "",
+            log_time=(meta.get("custom_data") or {}).get(LOG_TIME_KEY, ""),
         )
     except (KeyError, TypeError, ValueError) as err:
         raise BagError(f"invalid metadata.yaml in {bag}: missing or bad {err}") from None
@@ -124,8 +129,9 @@ def _format_time(ns: int) -> str:
     )
 
 
-def format_info(bag: BagInfo) -> str:
-    """The text `ros2 bag info` prints for this bag (Jazzy's layout, labels in 19 columns)."""
+def format_info(bag: BagInfo, steps: Sequence[StepCoverage] = ()) -> str:
+    """The text `ros2 bag info` prints for this bag (Jazzy's layout, labels in 19 columns),
+    then the log time's clock, if the metadata says it, and each walker's `steps`."""
     pad = " " * 19
     sec, frac = divmod(bag.duration_ns, 1_000_000_000)
     lines = [
@@ -148,6 +154,9 @@ def format_info(bag: BagInfo) -> str:
     lines.append("Topic information: " + (topics[0] if topics else ""))
     lines += [pad + t for t in topics[1:]]
     lines += [f"{'Service:':<19}0", "Service information: "]
+    if bag.log_time:
+        lines.append(f"{'Log time:':<19}{bag.log_time}")
+    lines += [format_steps(coverage) for coverage in steps]
     return "\n".join(lines) + "\n"
 
 
@@ -163,7 +172,13 @@ class Reader:
             self.reader.open()
         except (AnyReaderError, OSError) as err:
             raise BagError(f"cannot read bag {self.bag}: {err}") from None
-        self.namespace = _pick_namespace(self.reader.connections, namespace, self.bag)
+        self.wanted = namespace
+        self.namespaces = _walker_namespaces(self.reader.connections)
+
+    @cached_property
+    def namespace(self) -> str:
+        """The walker read (the one asked for, or the only one in the bag)."""
+        return _pick_namespace(self.namespaces, self.wanted, self.bag)
 
     def topic(self, relative: str) -> str:
         return relative if relative.startswith("/") else f"{self.namespace}/{relative}"
@@ -186,10 +201,13 @@ class Reader:
         self.close()
 
 
-def _pick_namespace(connections: Sequence[Connection], wanted: str | None, bag: Path) -> str:
-    """The namespace of the walker in the bag: the prefix before `/joint_states`."""
+def _walker_namespaces(connections: Sequence[Connection]) -> list[str]:
+    """The namespaces of the walkers in a bag: the prefixes before `/joint_states`."""
     suffix = "/joint_states"  # contract.JOINT_STATES, without importing rclpy
-    found = sorted({c.topic[: -len(suffix)] for c in connections if c.topic.endswith(suffix)})
+    return sorted({c.topic[: -len(suffix)] for c in connections if c.topic.endswith(suffix)})
+
+
+def _pick_namespace(found: list[str], wanted: str | None, bag: Path) -> str:
     if wanted is not None:
         wanted = "/" + wanted.strip("/") if wanted.strip("/") else ""
         if wanted not in found:
@@ -201,3 +219,70 @@ def _pick_namespace(connections: Sequence[Connection], wanted: str | None, bag: 
         names = ", ".join(ns or "/" for ns in found)
         raise BagError(f"{bag} holds several walkers ({names}): choose one with --namespace")
     return found[0]
+
+
+# Completeness
+
+
+@dataclass(frozen=True)
+class StepCoverage:
+    """The sim steps one walker's sensor stream holds. The sim stamps step k at k * STEP_NS
+    (`contract.stamp`), from step 1: a complete recording holds every step from 1 to its last,
+    each with all six sensor messages."""
+
+    namespace: str
+    last: int  # the latest step a sensor message is stamped with (0: none)
+    missing: tuple[tuple[int, int], ...]  # (first, last) of each run of steps not all there
+
+    @property
+    def complete(self) -> bool:
+        return self.last > 0 and not self.missing
+
+
+def step_coverage(path: str | Path) -> tuple[StepCoverage, ...]:
+    """A StepCoverage for each walker in the bag, from the sensors' header stamps."""
+    from walker_ros import cdr, contract
+
+    with Reader(path) as reader:
+        steps = {ns: [set() for _ in contract.SENSOR_TOPICS] for ns in reader.namespaces}
+        by_topic: dict[str, set[int]] = {
+            f"{ns}/{topic}": seen
+            for ns, sets in steps.items()
+            for (_, _, topic), seen in zip(contract.SENSOR_TOPICS, sets)
+        }
+        connections = [c for c in reader.reader.connections if c.topic in by_topic]
+        for connection, _, raw in reader.reader.messages(connections=connections):
+            try:
+                by_topic[connection.topic].add(cdr.stamp_ns(raw) // STEP_NS)
+            except cdr.CdrError:
+                continue  # not little-endian CDR: no stamp the sim wrote
+    result = []
+    for ns, sets in steps.items():
+        last = max((max(seen) for seen in sets if seen), default=0)
+        result.append(StepCoverage(ns, last, _gaps(set.intersection(*sets), last)))
+    return tuple(result)
+
+
+def _gaps(present: Iterable[int], last: int) -> tuple[tuple[int, int], ...]:
+    """The runs of steps 1..last that are not in `present`."""
+    gaps, expected = [], 1
+    for step in sorted(k for k in present if k >= 1):
+        if step > expected:
+            gaps.append((expected, step - 1))
+        expected = step + 1
+    if expected <= last:
+        gaps.append((expected, last))
+    return tuple(gaps)
+
+
+def format_steps(coverage: StepCoverage) -> str:
+    """One line: a walker's steps, complete, or incomplete with the missing ranges."""
+    label = f"Walker {coverage.namespace or '/'}:"
+    if not coverage.last:
+        text = "no sim steps"
+    elif coverage.complete:
+        text = f"sim steps 1-{coverage.last}, complete"
+    else:
+        runs = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in coverage.missing)
+        text = f"sim steps 1-{coverage.last}, incomplete: missing steps {runs}"
+    return f"{label:<19}{text}"

@@ -13,7 +13,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from walker_ros.bags.common import BagError, typestore
 from walker_ros.bags.reading import BagInfo, info
-from walker_ros.bags.writing import BagWriter
+from walker_ros.bags.writing import RECEIVE_TIME, SIM_TIME, BagWriter, starts_with_stamp
 
 SUFFIXES = {".mcap": "mcap", ".db3": "sqlite3"}
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"  # a CDR message starts with 00 0x 00 00, never with this
@@ -92,8 +92,9 @@ def _scan_sqlite3(file: Path) -> tuple[dict[int, _RawTopic], list[tuple[int, int
 
 def reindex(path: str | Path) -> BagInfo:
     """Rebuild a bag left without metadata.yaml (its recorder was killed): every complete
-    message in its data files goes into a fresh, indexed file, then the metadata is written.
-    The data files are replaced only once the new bag is complete."""
+    message in its data files goes into a fresh, indexed file, then the metadata is written
+    (with the log times' clock found from the data). The data files are replaced only once the
+    new bag is complete."""
     bag = Path(path)
     if not bag.is_dir():
         raise BagError(f"no bag folder at {bag}")
@@ -117,8 +118,9 @@ def reindex(path: str | Path) -> BagInfo:
         for file in files:
             topics, messages, compressed = scan(file)
             if writer is None:
-                writer = BagWriter(work / bag.name, storage, "zstd" if compressed else "none")
-                writer.open()
+                compression = "zstd" if compressed else "none"
+                log_time = _log_time(topics, messages)
+                writer = BagWriter(work / bag.name, storage, compression, log_time).open()
                 connections: dict[tuple[str, str], Connection] = {}
             by_id = {}
             for tid, topic in topics.items():
@@ -128,9 +130,7 @@ def reindex(path: str | Path) -> BagInfo:
                 by_id[tid] = connections[key]
             for tid, t, data in messages:
                 if tid in by_id:
-                    if data[:4] == ZSTD_MAGIC:
-                        data = _zstd_decompress(data)
-                    writer.write(by_id[tid], t, data)
+                    writer.write(by_id[tid], t, _plain(data))
         assert writer is not None
         writer.close()
         new_file = next(f for f in (work / bag.name).iterdir() if f.suffix in SUFFIXES)
@@ -160,7 +160,25 @@ def _add_raw_topic(writer: BagWriter, topic: _RawTopic) -> Connection:
     )
 
 
-def _zstd_decompress(data: bytes) -> bytes:
+def _log_time(topics: dict[int, _RawTopic], messages: list[tuple[int, int, bytes]]) -> str:
+    """The clock of the log times: with sim time the first stamped message is logged at its
+    stamp, which a receive time (later than any stamp sent to it) never equals."""
+    from walker_ros import cdr
+
+    stamped = {tid for tid, topic in topics.items() if starts_with_stamp(topic.msgtype)}
+    for tid, t, data in messages:
+        if tid in stamped:
+            try:
+                return SIM_TIME if cdr.stamp_ns(_plain(data)) == t else RECEIVE_TIME
+            except cdr.CdrError:
+                continue
+    return RECEIVE_TIME
+
+
+def _plain(data: bytes) -> bytes:
+    """A message's CDR bytes, decompressed if rosbag2 compressed it on its own."""
+    if data[:4] != ZSTD_MAGIC:
+        return data
     try:
         from compression import zstd  # Python >= 3.14
     except ImportError:

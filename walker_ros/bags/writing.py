@@ -16,6 +16,18 @@ from walker_ros.bags.common import BagError, typestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 COMPRESSIONS = ("none", "zstd")
+# metadata.yaml's custom_data[LOG_TIME_KEY] says what the messages' log times are: when the
+# recorder received them (rosbag2's default), or the sim time they carry (use_sim_time).
+LOG_TIME_KEY = "log_time"
+RECEIVE_TIME, SIM_TIME = "receive_time", "sim_time"
+LOG_TIMES = (RECEIVE_TIME, SIM_TIME)
+STAMP_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+
+
+def starts_with_stamp(msgtype: str) -> bool:
+    """Whether a Jazzy message type starts with its time: a Header, or a Time (Clock)."""
+    definition = typestore().fielddefs.get(msgtype)
+    return bool(definition and definition[1]) and definition[1][0][1][1] in STAMP_TYPES
 
 
 class BagWriter:
@@ -32,16 +44,25 @@ class BagWriter:
     BATCH = 256  # messages held before they go to the storage
     CHUNK_SIZE = 2**20  # bytes: rosbags' MCAP chunk size
 
-    def __init__(self, path: str | Path, storage: str = "mcap", compression: str = "none"):
+    def __init__(
+        self,
+        path: str | Path,
+        storage: str = "mcap",
+        compression: str = "none",
+        log_time: str = RECEIVE_TIME,
+    ):
         self.path = Path(path)
         if storage not in STORAGES:
             raise BagError(f"storage must be one of {tuple(STORAGES)}, got {storage!r}")
         if compression not in COMPRESSIONS:
             raise BagError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+        if log_time not in LOG_TIMES:
+            raise BagError(f"log_time must be one of {LOG_TIMES}, got {log_time!r}")
         if self.path.exists():
             raise BagError(f"{self.path} exists already; bags are never overwritten")
-        self.storage, self.compression = storage, compression
+        self.storage, self.compression, self.log_time = storage, compression, log_time
         self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
+        self._writer.set_custom_data(LOG_TIME_KEY, log_time)
         if compression == "zstd":
             # MCAP compresses whole chunks (what rosbag2's mcap presets do); sqlite3 can only
             # compress per message (rosbag2's `--compression-mode message`).
@@ -166,8 +187,9 @@ def _append_mcap(storage: McapWriter, items: list[tuple[int, int, bytes]], chunk
 
 class SplitWriter:
     """A bag that rolls over to `<path>_1`, `<path>_2`, ... after `split_duration_ns` of
-    messages or `split_size` bytes of message data (0: no limit). Each split is a complete bag
-    of its own, so a killed recorder loses at most (the unflushed end of) the last one."""
+    messages (by their log times) or `split_size` bytes of message data (0: no limit). Each
+    split is a complete bag of its own, so a killed recorder loses at most (the unflushed end
+    of) the last one."""
 
     def __init__(
         self,
@@ -176,15 +198,16 @@ class SplitWriter:
         compression: str = "none",
         split_duration_ns: int = 0,
         split_size: int = 0,
+        log_time: str = RECEIVE_TIME,
     ):
         if split_duration_ns < 0 or split_size < 0:
             raise BagError("split_duration and split_size must be >= 0 (0: no splitting)")
         self.base = Path(path)
-        self.storage, self.compression = storage, compression
+        self.storage, self.compression, self.log_time = storage, compression, log_time
         self.split_duration_ns, self.split_size = split_duration_ns, split_size
         self.topics: dict[str, tuple[str, list[Qos]]] = {}
         self.paths: list[Path] = []
-        self._bag = BagWriter(self.base, storage, compression).open()
+        self._bag = BagWriter(self.base, storage, compression, log_time).open()
         self.paths.append(self.base)
         self._connections: dict[str, Connection] = {}
         self._split_bytes, self._split_first = 0, None
@@ -229,7 +252,9 @@ class SplitWriter:
         n = len(self.paths)
         while Path(f"{self.base}_{n}").exists():  # never overwrite: take the next free name
             n += 1
-        self._bag = BagWriter(f"{self.base}_{n}", self.storage, self.compression).open()
+        self._bag = BagWriter(
+            f"{self.base}_{n}", self.storage, self.compression, self.log_time
+        ).open()
         self.paths.append(self._bag.path)
         self._connections = {
             topic: self._bag.add_topic(topic, msgtype, qos)

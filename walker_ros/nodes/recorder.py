@@ -3,12 +3,11 @@ came off the wire (`raw=True`: nothing is deserialized or serialized again)."""
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import time
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -20,31 +19,11 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
-from std_msgs.msg import Float64, Float64MultiArray
-from visualization_msgs.msg import MarkerArray
 
-from walker_ros import bags, contract
+from walker_ros import bags, cdr, contract
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 
-# The contract's topics: subscribed at once, so not even the sim's first observation is lost.
-KNOWN_TYPES = {
-    contract.JOINT_STATES: JointState,
-    contract.IMU: Imu,
-    contract.TWIST: TwistStamped,
-    contract.SCAN: LaserScan,
-    contract.CONTACTS[0]: Range,
-    contract.CONTACTS[1]: Range,
-    contract.REWARD: Float64,
-    contract.EPISODE: DiagnosticArray,
-    contract.CLOCK: ClockMsg,
-    contract.COMMANDS: Float64MultiArray,
-    contract.MARKERS: MarkerArray,
-    contract.CAMERA: Image,
-    contract.TRAINER_PROGRESS: DiagnosticArray,
-}
-DEFAULT_TOPICS = list(KNOWN_TYPES)
+DEFAULT_TOPICS = list(contract.TOPIC_TYPES)
 DEPTH = 1000  # per topic: a lockstep burst while the disk is slow must not drop any
 DISCOVERY_PERIOD = 0.5  # s, looking for topics not seen yet
 FLUSH_PERIOD = 1.0  # s: at most this much is lost to a SIGKILL (then `walker-ros bag reindex`)
@@ -92,7 +71,13 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
 
 
 class RecorderNode(Node):
-    """Records `topics` into `output`; topics that appear later are found by a timer."""
+    """Records `topics` into `output`. The contract's topics are subscribed with their types at
+    start-up, before any publisher exists, so a run started once the recorder is ready is in
+    the bag from its first message; other topics are subscribed when discovery finds them.
+
+    Log times: when a message was received (rosbag2's default), or with `use_sim_time` the sim
+    time it carries: its header stamp, the /clock value, or for a message without either the
+    latest such time received (0 before the first)."""
 
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
@@ -112,13 +97,20 @@ class RecorderNode(Node):
             raise StartupError("parameters split_duration and split_size must be >= 0")
 
         self.topics = {self.resolve(t): t for t in topics}  # resolved -> as given
-        self.known = {self.resolve_topic_name(t): cls for t, cls in KNOWN_TYPES.items()}
+        self.known = {self.resolve_topic_name(t): c for t, c in contract.TOPIC_TYPES.items()}
         self.subscribed: dict[str, str] = {}  # resolved name -> type name
-        self.last_t = 0
+        self.last_t = 0  # receive time: the last log time
+        self.sim_now = 0  # sim time: the latest stamp received
         self.sim_time = self.get_parameter("use_sim_time").value
+        log_time = bags.SIM_TIME if self.sim_time else bags.RECEIVE_TIME
         try:
             self.writer = bags.SplitWriter(
-                Path(output), storage, compression, round(split_duration * 1e9), split_size
+                Path(output),
+                storage,
+                compression,
+                round(split_duration * 1e9),
+                split_size,
+                log_time,
             )
         except bags.BagError as err:
             raise StartupError(str(err)) from None
@@ -193,9 +185,33 @@ class RecorderNode(Node):
         self.subscribed[name] = msgtype
         self.create_subscription(cls, name, self.make_callback(name, msgtype), qos, raw=True)
 
+    def receive_time(self, data: bytes) -> int:
+        """Now, strictly after the last log time: the bag's order is the order things arrived
+        (bags.transitions() pairs commands and rewards with observations by it)."""
+        t = time.time_ns()
+        if t <= self.last_t:
+            t = self.last_t + 1
+        self.last_t = t
+        return t
+
+    def sim_stamp(self, data: bytes) -> int:
+        """The stamp a message starts with (a Header's, or a Clock's), now the latest."""
+        with contextlib.suppress(cdr.CdrError):  # not little-endian CDR: the latest sim time
+            self.sim_now = cdr.stamp_ns(data)
+        return self.sim_now
+
+    def latest_sim_time(self, data: bytes) -> int:
+        """For a message with no stamp of its own."""
+        return self.sim_now
+
     def make_callback(self, name: str, msgtype: str):
         writer = self.writer
-        now = self.get_clock().now if self.sim_time else None
+        if not self.sim_time:
+            log_time = self.receive_time
+        elif bags.starts_with_stamp(msgtype):
+            log_time = self.sim_stamp
+        else:
+            log_time = self.latest_sim_time
         added = False
         write = writer.write
 
@@ -211,13 +227,7 @@ class RecorderNode(Node):
                 ]
                 writer.add_topic(name, msgtype, qos)
                 added = True
-            # Strictly increasing receive times: the bag's order is the order things arrived
-            # (bags.transitions() pairs commands and rewards with observations by it).
-            t = now().nanoseconds if now else time.time_ns()
-            if t <= self.last_t:
-                t = self.last_t + 1
-            self.last_t = t
-            write(name, t, data)
+            write(name, log_time(data), data)
 
         return record
 
