@@ -3,14 +3,28 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+TF2_MSGS := $(VENV)/.tf2_msgs
+TF2_MSGS_SRC := $(wildcard interfaces/tf2_msgs/*.* interfaces/tf2_msgs/msg/*)
 
 .PHONY: demo test lint bench clean
 
-$(STAMP): requirements.txt requirements-dev.txt setup.py
+$(STAMP): requirements.txt requirements-dev.txt setup.py $(TF2_MSGS_SRC)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	$(MAKE) --no-print-directory $(TF2_MSGS)
 	touch $(STAMP)
+
+# tf2_msgs is not on PyPI: build the real interface package (interfaces/tf2_msgs, TFMessage only)
+# with the rosidl and ament_cmake wheels into the venv prefix, once. A ROS install has its own.
+$(TF2_MSGS): $(TF2_MSGS_SRC) requirements.txt requirements-dev.txt
+	rm -rf $(VENV)/tf2_msgs-build
+	PATH="$(abspath $(BIN)):$$PATH" cmake -S interfaces/tf2_msgs -B $(VENV)/tf2_msgs-build \
+		-DCMAKE_PREFIX_PATH="$(abspath $(VENV))" -DCMAKE_INSTALL_PREFIX="$(abspath $(VENV))" \
+		-DPython3_EXECUTABLE="$(abspath $(BIN))/python" -DBUILD_TESTING=OFF > /dev/null
+	cmake --build $(VENV)/tf2_msgs-build -j 2 > /dev/null
+	cmake --install $(VENV)/tf2_msgs-build > /dev/null
+	touch $@
 
 demo: $(STAMP)
 	$(BIN)/walker-ros demo
