@@ -4,12 +4,14 @@ import math
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import TransformStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from tf2_msgs.msg import TFMessage
 
-from walker_ros import cdr, contract
+from walker_ros import cdr, contract, robot_model
 from walker_ros.nodes.policy import StampSync
 from walker_ros.walker_env import WalkerSim
 
@@ -138,3 +140,23 @@ def test_stamp_sync_bundles_one_stamp_and_drops_older_ones():
         sync.add(field, data)
     assert got == [(contract.stamp_ns(contract.stamp(2)), new)]
     assert sync.pending == {}  # the incomplete older stamp went with it
+
+
+@pytest.mark.parametrize("joints", [True, False])
+@pytest.mark.parametrize("camera", [False, True])
+def test_tf_bytes_decode_to_the_robot_model_transforms(joints, camera):
+    """rclpy decodes TfEncoder's bytes to the TFMessage of robot_model.transforms, as long."""
+    encoder = cdr.TfEncoder(joints, camera)
+    for n, state in enumerate(states(episodes=1)):
+        t = contract.stamp(n + 999)
+        expected = TFMessage()
+        for tf in robot_model.transforms(state, joints, camera):
+            msg = TransformStamped(child_frame_id=tf.child)
+            msg.header.stamp, msg.header.frame_id = t, tf.parent
+            v, q = msg.transform.translation, msg.transform.rotation
+            v.x, v.y, v.z = tf.translation
+            q.x, q.y, q.z, q.w = tf.rotation
+            expected.transforms.append(msg)
+        data = encoder.encode(state, t)
+        assert deserialize_message(data, TFMessage) == expected
+        assert len(data) == len(serialize_message(expected))

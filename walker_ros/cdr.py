@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from builtin_interfaces.msg import Time
 
-from walker_ros import contract
+from walker_ros import contract, robot_model
 from walker_ros.walker_env import RobotState
 
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
@@ -144,6 +144,28 @@ class StepEncoder:
                 pack_2.pack(*stamp, *head_2, range_2, variance_2),
             ),
         )
+
+
+class TfEncoder:
+    """Packs `robot_model.transforms` of a step as a tf2_msgs/TFMessage: one struct, since the
+    frames (and so every string's length) are fixed once `joints` and `camera` are."""
+
+    def __init__(self, joints: bool = True, camera: bool = False) -> None:
+        self.joints, self.camera = joints, camera
+        layout = _Layout()
+        layout.add("I")  # the transforms' count
+        self.heads = []  # what to pack after each stamp: the frame id, the child frame id
+        for parent, child in robot_model.frames(joints, camera):
+            self.heads.append((*layout.header(parent), *layout.string(child)))
+            layout.add("d", 7)  # translation, rotation
+        self.struct = struct.Struct(layout.format)
+
+    def encode(self, state: RobotState, t: Time) -> bytes:
+        values: list = [ENCAPSULATION, len(self.heads)]
+        sec, nanosec = t.sec, t.nanosec
+        for head, tf in zip(self.heads, robot_model.transforms(state, self.joints, self.camera)):
+            values += (sec, nanosec, *head, *tf.translation, *tf.rotation)
+        return self.struct.pack(*values)
 
 
 def clock(t: Time) -> bytes:

@@ -38,13 +38,19 @@ RESET = "reset"
 TRAINER_PROGRESS = "trainer/progress"  # one DiagnosticArray per training episode
 MARKERS = "markers"  # visualization_msgs/MarkerArray, sim parameter markers_every
 CAMERA = "camera/image_raw"  # sensor_msgs/Image rgb8, sim parameter camera_every
+# tf2_msgs/TFMessage every step. Absolute, where tf2 listens: a namespaced walker that shares
+# a domain with others remaps it (`/tf:=tf`, as launch/train.launch.py does).
+TF = "/tf"
+ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String: the URDF (walker_ros.robot_model)
 
 JOINT_NAMES = ("hip_1", "knee_1", "hip_2", "knee_2")
 WORLD_FRAME = "odom"
 HULL_FRAME = "base_link"
 LIDAR_FRAME = "lidar_link"  # at the hull, gravity-aligned: x forward, y up (world x-z plane)
-FOOT_FRAMES = ("leg_1_foot", "leg_2_foot")
-CAMERA_FRAME = "camera"  # the env's side view, following the hull (no TF)
+THIGH_FRAMES = ("leg_1_thigh", "leg_2_thigh")  # URDF links: each at its hip joint
+SHIN_FRAMES = ("leg_1_shin", "leg_2_shin")  # each at its knee joint
+FOOT_FRAMES = ("leg_1_foot", "leg_2_foot")  # the middle of each sole
+CAMERA_FRAME = "camera"  # the env's side view (optical axes), following the hull along x
 
 # Units and scales of the env (gymnasium/envs/box2d/bipedal_walker.py).
 MAX_EFFORT = 80.0  # N*m, MOTORS_TORQUE: |effort| = 80 * |action|
@@ -78,6 +84,13 @@ VISUAL_QOS = QoSProfile(
     depth=5,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
+)
+# robot_description is latched, as robot_state_publisher's: a late RViz still gets the URDF.
+DESCRIPTION_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 OUTCOMES = ("fell", "finished", "time_limit", "reset")  # reset: ended by the reset service

@@ -3,7 +3,7 @@
 Message building only (no node code): the sim node calls these when `markers_every` or
 `camera_every` is set. Axes follow the contract (REP 103): Box2D x -> x, Box2D y -> z, so the
 scene lies in the x-z plane of `contract.WORLD_FRAME`. The sim is planar; the small y offsets of
-the legs (`LEG_Y`) only keep RViz from drawing two overlapping parts in one plane.
+the legs (`LEG_Y`, the URDF's) only keep RViz from drawing two overlapping parts in one plane.
 
 Every part keeps one marker id in the namespace of its kind, so a new message replaces the old
 markers in place:
@@ -32,7 +32,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from walker_ros import contract
+from walker_ros import contract, robot_model
 
 TERRAIN_NS, HULL_NS, LEGS_NS, LIDAR_NS, CONTACTS_NS = (
     "terrain",
@@ -42,7 +42,7 @@ TERRAIN_NS, HULL_NS, LEGS_NS, LIDAR_NS, CONTACTS_NS = (
     "contacts",
 )
 GROUND_ID, SURFACE_ID, OBSTACLES_ID = 0, 1, 2
-LEG_Y = (0.15, 0.15, -0.15, -0.15)  # m, legs[0..3]: leg 1 on the left, leg 2 on the right
+LEG_Y = tuple(y for y in robot_model.LEG_Y for _ in range(2))  # m, legs[0..3], as the URDF
 LINE_WIDTH = 0.03  # m
 FOOT_DIAMETER = 0.15  # m
 MIN_LIFETIME = 0.5  # s

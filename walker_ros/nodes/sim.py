@@ -12,11 +12,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from walker_ros import cdr, contract, visualization
+from walker_ros import cdr, contract, robot_model, visualization
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 from walker_ros.walker_env import DT, Step, WalkerSim
 
@@ -30,6 +31,7 @@ STARTUP_PARAMETERS = (
     "publish_clock",
     "markers_every",
     "camera_every",
+    "publish_joint_tf",
 )
 
 
@@ -49,6 +51,9 @@ class SimNode(Node):
         self.publish_clock = self.declare_parameter("publish_clock", True).value
         self.markers_every = self.declare_parameter("markers_every", 0).value
         self.camera_every = self.declare_parameter("camera_every", 0).value
+        # false: /tf has odom -> base_link, lidar_link and camera only, and a
+        # robot_state_publisher computes the legs from robot_description and joint_states.
+        self.publish_joint_tf = self.declare_parameter("publish_joint_tf", True).value
         if self.mode not in MODES:
             raise StartupError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
         for name in ("real_time_factor", "command_timeout", "resend_period"):
@@ -67,6 +72,12 @@ class SimNode(Node):
         self.reward_pub = self.create_publisher(Float64, contract.REWARD, qos)
         self.episode_pub = self.create_publisher(DiagnosticArray, contract.EPISODE, qos)
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
+        self.tf_pub = self.create_publisher(TFMessage, contract.TF, qos)
+        self.tf_encoder = cdr.TfEncoder(self.publish_joint_tf, camera=bool(self.camera_every))
+        self.description_pub = self.create_publisher(
+            String, contract.ROBOT_DESCRIPTION, contract.DESCRIPTION_QOS
+        )
+        self.description_pub.publish(String(data=robot_model.urdf()))
         # Raw: the sim reads commands and packs the per-step messages as CDR (walker_ros.cdr).
         self.create_subscription(
             Float64MultiArray, contract.COMMANDS, self.on_command, contract.COMMAND_QOS, raw=True
@@ -169,6 +180,7 @@ class SimNode(Node):
         self.last_state = step.state
         self.last_frames = self.encoder.encode(step.state, self.stamp)
         self.publish_sensors()
+        self.tf_pub.publish(self.tf_encoder.encode(step.state, self.stamp))
         if with_reward:
             self.reward_pub.publish(cdr.float64(step.reward))
         self.last_publish_time = time.monotonic()
