@@ -19,6 +19,8 @@ def test_observation_round_trip_over_whole_episodes(hardcore):
     contacts_seen = set()
     while episodes < 3:
         rebuilt = contract.to_observation(contract.to_messages(step.state, contract.stamp(steps)))
+        # The shortcut evaluation and training take reads exactly what the messages say.
+        np.testing.assert_array_equal(contract.state_observation(step.state), rebuilt)
         assert rebuilt.dtype == np.float32 and rebuilt.shape == (24,)
         np.testing.assert_array_equal(rebuilt[JOINT_AND_CONTACT], step.obs[JOINT_AND_CONTACT])
         np.testing.assert_allclose(rebuilt, step.obs, atol=1e-5, rtol=0)

@@ -171,8 +171,8 @@ def test_ten_thousand_resets_in_a_row(ros):
     assert sim.episode_index == 10_100
     assert np.isfinite(contract.to_observation(published(sim))).all()
     assert grown_mib < 50, f"memory grew {grown_mib:.0f} MiB over 10,000 resets"
-    sim.physics_step(np.zeros(4, dtype=np.float32))  # and the last episode still steps
-    assert sim.episode_steps == 1
+    sim.command_step(np.zeros(4, dtype=np.float32))  # and the last episode still steps
+    assert sim.sim.episode_steps == 1
 
 
 def test_without_auto_reset_the_sim_waits_for_reset(ros):
@@ -221,25 +221,43 @@ def test_a_killed_and_restarted_sim_gets_the_running_policy_going_again(ros):
     assert policy.steps >= before + 200
 
 
+def realtime(**params):
+    return [Parameter("real_time_factor", value=5.0)] + [
+        Parameter(k, value=v) for k, v in params.items()
+    ]
+
+
+def commander(ros):
+    """A publisher on the sim's command topic, once the sim has subscribed."""
+    pub = ros.add(Node, "talker").create_publisher(
+        Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS
+    )
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    return pub
+
+
 def test_realtime_holds_commands_then_times_out(ros):
     sim = ros.add(
-        SimNode,
-        parameter_overrides=[
-            Parameter("real_time_factor", value=5.0),
-            Parameter("command_timeout", value=0.2),
-        ],
+        SimNode, parameter_overrides=realtime(command_timeout=0.2, wait_for_command=False)
     )
     listener = ros.add(Listener)
     assert ros.spin_until(lambda: len(listener.rewards) > 20)  # steps with no commands at all
-    talker = ros.add(Node, "talker")
-    pub = talker.create_publisher(Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS)
-    ros.spin_until(lambda: pub.get_subscription_count() > 0)
-    pub.publish(Float64MultiArray(data=[80.0, 0.0, 0.0, 0.0]))
-    assert ros.spin_until(lambda: sim.last_action[0] == 1.0)
-    ros.spin_for(0.1)
-    assert published(sim).joint_states.effort[0] != 0.0
-    ros.spin_for(0.4)  # past command_timeout: the motors get zero effort
-    assert abs(published(sim).joint_states.effort[0]) < 1e-9
+    commander(ros).publish(Float64MultiArray(data=[80.0, 0.0, 0.0, 0.0]))
+    assert ros.spin_until(lambda: sim.sim.held[0] == 1.0)
+    assert ros.spin_until(lambda: published(sim).joint_states.effort[0] != 0.0)
+    # past command_timeout the motors get zero effort
+    assert ros.spin_until(lambda: abs(published(sim).joint_states.effort[0]) < 1e-9)
+
+
+def test_realtime_holds_still_until_the_first_command(ros):
+    sim = ros.add(SimNode, parameter_overrides=realtime(resend_period=0.05))
+    listener = ros.add(Listener)
+    # The first observation is repeated for a policy that is still loading; nothing steps.
+    assert ros.spin_until(lambda: len(listener.clock) >= 3)
+    assert set(listener.clock) == {contract.stamp_ns(contract.stamp(1))}
+    assert sim.physics_steps == 1 and not listener.rewards
+    commander(ros).publish(Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0]))
+    assert ros.spin_until(lambda: len(listener.rewards) > 10)  # then it runs at its rate
 
 
 def test_bad_mode_is_a_startup_error(ros):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -287,6 +287,21 @@ def observation_from(
     return np.array(obs, dtype=np.float32)
 
 
+def state_observation(state: RobotState) -> np.ndarray:
+    """The observation a policy rebuilds from the messages of `state`, without making them."""
+    r = sensor_reading(state)
+    return observation_from(
+        r.orientation[1],
+        r.orientation[3],
+        r.angular_velocity[1],
+        r.linear_velocity[0],
+        r.linear_velocity[2],
+        dict(zip(JOINT_NAMES, zip(r.positions, r.velocities))),
+        r.contact_ranges,
+        np.asarray(r.ranges, dtype=np.float32).tolist(),  # LaserScan ranges are float32
+    )
+
+
 class CommandError(ValueError):
     """An effort command that cannot be applied (wrong length, NaN, inf)."""
 
@@ -307,13 +322,17 @@ def action_to_effort(action: np.ndarray) -> list[float]:
     return [min(max(a, -1.0), 1.0) * MAX_EFFORT for a in np.asarray(action).tolist()]
 
 
+CONDITION_KEY = "perturb."  # episode key/values of the conditions in force (sim parameters)
+
+
 @dataclass(frozen=True)
 class EpisodeSummary:
     index: int
     seed: int
-    steps: int
+    steps: int  # physics steps
     episode_return: float
     outcome: str
+    conditions: dict[str, float] = field(default_factory=dict)  # those not nominal
 
 
 def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
@@ -326,6 +345,10 @@ def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
         KeyValue(key="steps", value=str(summary.steps)),
         KeyValue(key="return", value=repr(summary.episode_return)),
         KeyValue(key="outcome", value=summary.outcome),
+    ]
+    status.values += [
+        KeyValue(key=CONDITION_KEY + name, value=repr(value))
+        for name, value in summary.conditions.items()
     ]
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = t
@@ -341,4 +364,9 @@ def episode_summary(msg: DiagnosticArray) -> EpisodeSummary:
         steps=int(values["steps"]),
         episode_return=float(values["return"]),
         outcome=values["outcome"],
+        conditions={
+            k.removeprefix(CONDITION_KEY): float(v)
+            for k, v in values.items()
+            if k.startswith(CONDITION_KEY)
+        },
     )

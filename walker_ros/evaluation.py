@@ -18,8 +18,8 @@ import numpy as np
 from tqdm import tqdm
 
 from walker_ros import contract
+from walker_ros.perturbations import Conditions, PerturbationError, PerturbedWalker
 from walker_ros.policies import POLICIES, Act, load_act
-from walker_ros.walker_env import WalkerSim
 
 
 @dataclass
@@ -52,8 +52,8 @@ class Evaluation:
 
 def sensed(step) -> np.ndarray:
     """The observation rebuilt from the sim's messages (what a policy node reads from their
-    bytes: tests/test_cdr.py checks the two readings are equal)."""
-    return contract.to_observation(contract.to_messages(step.state, contract.stamp(0)))
+    bytes: tests/test_cdr.py and tests/test_contract.py check the readings are equal)."""
+    return contract.state_observation(step.state)
 
 
 def evaluate(
@@ -62,19 +62,20 @@ def evaluate(
     seed: int,
     hardcore: bool = False,
     on_episode: Callable[[int, float, str, int], None] | None = None,
+    conditions: Conditions | None = None,
 ) -> Evaluation:
-    """Run `act` in the in-process env for `episodes` episodes."""
-    sim = WalkerSim(hardcore)
+    """Run `act` in the in-process env for `episodes` episodes, under `conditions`."""
+    sim = PerturbedWalker(conditions, hardcore)
     result = Evaluation()
     for index in range(episodes):
         step = sim.reset(seed=seed if index == 0 else None)
-        total, n = 0.0, 0
+        total = 0.0
         while not step.done:
             action = np.clip(act(sensed(step)), -1.0, 1.0).astype(np.float32)
             step = sim.step(action)
             total += step.reward
-            n += 1
         act(sensed(step))  # a policy node answers the last observation too (its RNG moves on)
+        n = sim.episode_steps
         result.add(total, step.outcome, n)
         if on_episode is not None:
             on_episode(index, total, step.outcome, n)
@@ -88,6 +89,7 @@ def evaluate_through_ros(
     seed: int,
     hardcore: bool = False,
     on_episode: Callable[[int, float, str, int], None] | None = None,
+    conditions: Conditions | None = None,
 ) -> Evaluation:
     """Run the sim node and the policy node in lockstep (one process, own context)."""
     import rclpy
@@ -96,6 +98,7 @@ def evaluate_through_ros(
     from rclpy.parameter import Parameter
     from rclpy.task import Future
 
+    from walker_ros.nodes.conditions import PREFIX
     from walker_ros.nodes.policy import PolicyNode
     from walker_ros.nodes.sim import SimNode
     from walker_ros.nodes.spin import keep_discovery_local, spin_until_done
@@ -131,6 +134,10 @@ def evaluate_through_ros(
             Parameter("seed", value=seed),
             Parameter("hardcore", value=hardcore),
         ]
+        params += [  # [low, high] as floats: exact, whatever the value
+            Parameter(PREFIX + name, value=[span.low, span.high])
+            for name, span in (conditions or Conditions()).spans.items()
+        ]
         nodes.append(SimNode(context=context, namespace=namespace, parameter_overrides=params))
         for node in nodes:
             executor.add_node(node)
@@ -153,12 +160,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--through-ros", action="store_true", help="run the real sim and policy nodes"
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_perturb_argument(parser)
+
+
+def add_perturb_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--perturb",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a real-robot condition, as the sim's perturb.NAME parameter: a value or "
+        "low..high (repeatable; e.g. command_delay=1, motor_strength=0.8..1.2)",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
     """Evaluate a policy: mean, std, min, max return, fall and finish rates."""
     if args.episodes < 1:
         print("error: --episodes must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        conditions = Conditions.from_pairs(args.perturb)
+    except PerturbationError as err:
+        print(f"error: {err}", file=sys.stderr)
         return 2
     act = load_act(args.policy, args.model, args.seed)  # ModelError: one line in walker_ros.cli
     bar = tqdm(total=args.episodes, desc=f"{args.policy}", unit="ep", file=sys.stderr)
@@ -169,7 +193,7 @@ def main(args: argparse.Namespace) -> int:
 
     run = evaluate_through_ros if args.through_ros else evaluate
     with bar:
-        result = run(act, args.episodes, args.seed, args.hardcore, on_episode)
+        result = run(act, args.episodes, args.seed, args.hardcore, on_episode, conditions)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))

@@ -8,28 +8,35 @@ from pathlib import Path
 
 import numpy as np
 
-from walker_ros.models import default_model
+from walker_ros.agents.errors import ModelError
+from walker_ros.models import model_path
 
 Act = Callable[[np.ndarray], np.ndarray]
 POLICIES = ("td3", "qlearning", "mc", "random")
 
 
 def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act:
-    """The act function of `policy`; `model` defaults to the file shipped in the package.
+    """The act function of `policy`; `model` is a file or a shipped name (models.model_path).
 
     Raises walker_ros.agents.errors.ModelError for a missing, corrupt or mismatched file.
     """
     if policy == "random":
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, 4).astype(np.float32)
-    path = Path(model) if model else default_model(policy)
+    path = model_path(policy, model)
     if policy == "td3":
         import torch
 
         from walker_ros.agents.td3 import TD3
+        from walker_ros.command_history import CommandHistory, HistoryAct
 
         torch.set_num_threads(1)
-        return TD3.load_policy(path).predict
+        agent = TD3.load_policy(path)
+        try:
+            length = CommandHistory.length_for(agent.obs_dim)
+        except ValueError as err:
+            raise ModelError(f"{path}: {err}") from None
+        return HistoryAct(agent.predict, length) if length else agent.predict
     from walker_ros.agents.tabular import MonteCarlo, QLearning
 
     if policy == "qlearning":

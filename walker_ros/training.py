@@ -17,7 +17,9 @@ import torch
 
 from walker_ros.agents.errors import ModelError
 from walker_ros.agents.td3 import TD3, TD3Config, load_tensors, save_tensors
+from walker_ros.command_history import CommandHistory, HistoryAct
 from walker_ros.evaluation import evaluate
+from walker_ros.perturbations import Conditions
 from walker_ros.walker_env import FALL_REWARD
 
 EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
@@ -52,6 +54,16 @@ class TrainConfig:
     """An npz of recorded transitions (`walker-ros bag export`) put in the replay buffer first."""
     offline_updates: int = 0
     """Gradient steps on the buffer before any env step (with `dataset`: offline training)."""
+    conditions: dict[str, str] = dataclasses.field(default_factory=dict)
+    """Real-robot conditions for evaluation ({name: 'value' or 'low..high'}, see
+    walker_ros.perturbations); the training env is the caller's."""
+    warm_start: str | None = None
+    """A TD3 policy file whose actor the learner starts from (see TD3.warm_start)."""
+
+
+def step_outcome(terminated: bool, reward: float, info: dict) -> str:
+    """The env's own 'outcome' (RosWalkerEnv, PerturbedEnv) or the reward's reading of it."""
+    return info.get("outcome") or episode_outcome(terminated, reward)
 
 
 def episode_outcome(terminated: bool, reward: float) -> str:
@@ -126,6 +138,8 @@ def train_td3(
     out.mkdir(parents=True, exist_ok=True)
     space = envs[0]
     agent = TD3(space.observation_space.shape[0], space.action_space.shape[0], agent_cfg, cfg.seed)
+    history = CommandHistory.length_for(agent.obs_dim)
+    conditions = Conditions.parse(cfg.conditions)
     step, episode = 0, 0
     checkpoint = out / "checkpoint.pt"
     if checkpoint.exists():
@@ -133,7 +147,10 @@ def train_td3(
         agent.load_training_state(state["agent"])
         step, episode = int(state["step"]), int(state["episode"])
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
-    elif cfg.dataset:
+    elif cfg.warm_start:
+        agent.warm_start(cfg.warm_start)
+        log(f"actor starts from {cfg.warm_start}")
+    if cfg.dataset and not checkpoint.exists():
         n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
         log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
         for _ in range(cfg.offline_updates):
@@ -160,10 +177,13 @@ def train_td3(
     losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
     while step < cfg.total_steps and not should_stop():
         actions = [agent.explore(o, step) for o in obs]
-        for i, (next_obs, reward, terminated, truncated, _) in enumerate(step_all(envs, actions)):
+        for i, (next_obs, reward, terminated, truncated, info) in enumerate(
+            step_all(envs, actions)
+        ):
+            outcome = step_outcome(terminated, float(reward), info)
             train_reward = float(reward)
-            if cfg.fall_reward is not None and terminated and reward == FALL_REWARD:
-                train_reward = cfg.fall_reward
+            if cfg.fall_reward is not None and outcome == "fell":
+                train_reward += cfg.fall_reward - FALL_REWARD  # only the fall's part changes
             agent.buffer.add(obs[i], actions[i], train_reward, next_obs, terminated)
             obs[i] = next_obs
             ep_return[i] += float(reward)
@@ -179,7 +199,7 @@ def train_td3(
                     "step": step,
                     "return": round(ep_return[i], 3),
                     "length": ep_len[i],
-                    "outcome": episode_outcome(terminated, float(reward)),
+                    "outcome": outcome,
                     "wall_s": round(wall, 1),
                     "steps_per_s": round((step - start_step) / max(wall, 1e-9), 1),
                     **{k: float(np.mean(v)) if v else float("nan") for k, v in losses.items()},
@@ -192,7 +212,10 @@ def train_td3(
                 obs[i], _ = envs[i].reset()
                 ep_return[i], ep_len[i] = 0.0, 0
             if cfg.eval_interval and step % cfg.eval_interval == 0:
-                result = evaluate(agent.predict, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore)
+                act = HistoryAct(agent.predict, history) if history else agent.predict
+                result = evaluate(
+                    act, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore, conditions=conditions
+                )
                 returns = np.array(result.returns)
                 evals_log.write(
                     {

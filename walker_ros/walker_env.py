@@ -51,6 +51,8 @@ class Step:
     terminated: bool
     truncated: bool
     state: RobotState
+    fell: bool = False
+    """The hull touched the ground (kept apart from the reward, which a caller may sum)."""
 
     @property
     def done(self) -> bool:
@@ -60,7 +62,7 @@ class Step:
     def outcome(self) -> str:
         """'fell', 'finished', 'time_limit', or 'running' for a step that does not end."""
         if self.terminated:
-            return "fell" if self.reward == FALL_REWARD else "finished"
+            return "fell" if self.fell else "finished"
         return "time_limit" if self.truncated else "running"
 
 
@@ -80,7 +82,8 @@ class WalkerSim:
 
     def step(self, action: np.ndarray) -> Step:
         obs, reward, terminated, truncated, _ = self.env.step(action)
-        return Step(obs, float(reward), terminated, truncated, self._read_state())
+        fell = terminated and reward == FALL_REWARD  # BipedalWalker's game over is exactly -100
+        return Step(obs, float(reward), terminated, truncated, self._read_state(), fell)
 
     def close(self) -> None:
         self.env.close()

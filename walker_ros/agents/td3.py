@@ -37,7 +37,12 @@ class TD3Config:
     buffer_size: int = 200_000
     """Replay buffer capacity (oldest transitions are overwritten)."""
     learning_starts: int = 10_000
-    """Uniform-random actions for this many first steps, no updates before."""
+    """No updates for this many first steps (uniform-random actions then, see random_start)."""
+    random_start: bool = True
+    """Act uniformly at random until learning_starts (False: a warm-started actor explores)."""
+    actor_warmup: int = 0
+    """Critic-only updates before the actor and targets learn (lets a fresh critic catch up
+    with a warm-started actor instead of dragging it off)."""
     exploration_noise: float = 0.1
     """Std of the Gaussian noise added to the actor's action while collecting."""
     policy_noise: float = 0.2
@@ -167,7 +172,7 @@ class TD3:
 
     def explore(self, obs: np.ndarray, step: int) -> np.ndarray:
         """The action to take while collecting experience at global step `step`."""
-        if step < self.config.learning_starts:
+        if self.config.random_start and step < self.config.learning_starts:
             return self.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
         noise = self.rng.normal(0.0, self.config.exploration_noise, self.act_dim)
         return np.clip(self.predict(obs) + noise, -1.0, 1.0).astype(np.float32)
@@ -195,7 +200,7 @@ class TD3:
         self.updates += 1
         losses = {"critic_loss": critic_loss.item()}
 
-        if self.updates % cfg.policy_delay == 0:
+        if self.updates % cfg.policy_delay == 0 and self.updates > cfg.actor_warmup:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
                 actor_loss = -self.critic1(obs, self.actor(obs)).mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
@@ -211,6 +216,20 @@ class TD3:
                         p_target.lerp_(p, cfg.tau)
             losses["actor_loss"] = actor_loss.item()
         return losses
+
+    def warm_start(self, path: str | Path) -> None:
+        """Start the actor (and its target) from a policy file's actor. Inputs this actor has
+        beyond the file's (e.g. a command history) start with zero weights, so the warm
+        actor first acts exactly as the file's does."""
+        source = TD3.load_policy(path)
+        if source.obs_dim > self.obs_dim or source.config.hidden != self.config.hidden:
+            raise ModelError(f"{path}: its actor does not fit this learner's")
+        state = source.actor.state_dict()
+        weight = torch.zeros_like(self.actor.fc1.weight)
+        weight[:, : source.obs_dim] = state["fc1.weight"]
+        state["fc1.weight"] = weight
+        self.actor.load_state_dict(state)
+        self.actor_target.load_state_dict(state)
 
     # Persistence: tensors only, loaded with weights_only=True (nothing is unpickled).
 

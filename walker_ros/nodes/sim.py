@@ -18,8 +18,10 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from walker_ros import cdr, contract, robot_model, visualization
+from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
-from walker_ros.walker_env import DT, Step, WalkerSim
+from walker_ros.perturbations import PerturbedWalker
+from walker_ros.walker_env import DT, Step
 
 MODES = ("realtime", "lockstep")
 # Read once when the node starts (seed, hardcore and auto_reset apply at run time).
@@ -32,6 +34,7 @@ STARTUP_PARAMETERS = (
     "markers_every",
     "camera_every",
     "publish_joint_tf",
+    "wait_for_command",
 )
 
 
@@ -54,6 +57,8 @@ class SimNode(Node):
         # false: /tf has odom -> base_link, lidar_link and camera only, and a
         # robot_state_publisher computes the legs from robot_description and joint_states.
         self.publish_joint_tf = self.declare_parameter("publish_joint_tf", True).value
+        self.wait_for_command = self.declare_parameter("wait_for_command", True).value
+        self.conditions = declare_conditions(self)
         if self.mode not in MODES:
             raise StartupError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
         for name in ("real_time_factor", "command_timeout", "resend_period"):
@@ -99,14 +104,13 @@ class SimNode(Node):
         self.clipped_commands = 0
         self.physics_steps = 0  # global: the clock, never reset
         self.encoder = cdr.StepEncoder()
-        self.sim: WalkerSim | None = None
+        self.sim: PerturbedWalker | None = None
         self.seed: int | None = None
         self.episode_index = -1
         self.reseed_requested = False
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.reset_episode()
 
-        self.last_action = np.zeros(contract.ACT_DIM, dtype=np.float32)
         self.last_command_time = -np.inf
         # Steady clock: with use_sim_time the sim must not pace itself by its own /clock.
         if self.mode == "realtime":
@@ -137,12 +141,11 @@ class SimNode(Node):
         if reseed:
             if self.sim is not None:
                 self.sim.close()
-            self.sim = WalkerSim(hardcore, render_mode=self.render_mode)
+            self.sim = PerturbedWalker(self.conditions, hardcore, render_mode=self.render_mode)
         self.reseed_requested = False
         self.seed = seed
         step = self.sim.reset(seed=seed if reseed else None)
         self.episode_index += 1
-        self.episode_steps = 0
         self.episode_return = 0.0
         self.episode_over = False
         self.advance_clock()
@@ -150,17 +153,29 @@ class SimNode(Node):
 
     def publish_episode(self, outcome: str) -> None:
         summary = contract.EpisodeSummary(
-            self.episode_index, self.seed, self.episode_steps, self.episode_return, outcome
+            self.episode_index,
+            self.seed,
+            self.sim.episode_steps,
+            self.episode_return,
+            outcome,
+            self.sim.in_force(),
         )
         self.episode_pub.publish(contract.episode_message(summary, self.stamp))
 
-    def physics_step(self, action: np.ndarray) -> None:
-        if self.episode_over:
-            return  # auto_reset is off: waiting for the reset service
+    def command_step(self, action: np.ndarray) -> None:
+        """Lockstep: one command, `perturb.control_period` physics steps."""
+        start = self.sim.episode_steps
         step = self.sim.step(action)
-        self.episode_steps += 1
+        self.end_step(step, self.sim.episode_steps - start)
+
+    def tick_step(self) -> None:
+        """Realtime: one physics step with the command the motors hold."""
+        if not self.episode_over:
+            self.end_step(self.sim.physics_step(), 1)
+
+    def end_step(self, step: Step, physics_steps: int) -> None:
         self.episode_return += step.reward
-        self.advance_clock()
+        self.advance_clock(physics_steps)
         if step.done:
             # Before the step's sensors: whoever has the sensors of a final step has (almost
             # surely) its outcome too. DDS orders messages per topic only.
@@ -172,8 +187,8 @@ class SimNode(Node):
         if step.done and self.mode == "realtime" and self.get_parameter("auto_reset").value:
             self.reset_episode()
 
-    def advance_clock(self) -> None:
-        self.physics_steps += 1
+    def advance_clock(self, physics_steps: int = 1) -> None:
+        self.physics_steps += physics_steps
         self.stamp = contract.stamp(self.physics_steps)
 
     def publish_step(self, step: Step, with_reward: bool) -> None:
@@ -235,7 +250,7 @@ class SimNode(Node):
             )
         if self.mode == "lockstep":
             if not self.episode_over:
-                self.physics_step(action)
+                self.command_step(action)
             elif self.get_parameter("auto_reset").value:
                 self.reset_episode()
             else:
@@ -244,13 +259,18 @@ class SimNode(Node):
                     "episode over and auto_reset is off: call the reset service",
                     throttle_duration_sec=5.0,
                 )
-        else:
-            self.last_action = action
+        elif self.sim.receive(action):  # False: the command was lost (perturb.command_drop)
             self.last_command_time = time.monotonic()
 
     def on_tick(self) -> None:
-        fresh = time.monotonic() - self.last_command_time <= self.command_timeout
-        self.physics_step(self.last_action if fresh else np.zeros_like(self.last_action))
+        """Realtime: one physics step; before the first command (wait_for_command) the walker
+        holds still and its first observation is repeated every resend_period."""
+        if self.wait_for_command and self.last_command_time == -np.inf:
+            self.on_resend_check()
+            return
+        if time.monotonic() - self.last_command_time > self.command_timeout:
+            self.sim.release()
+        self.tick_step()
 
     def on_resend_check(self) -> None:
         """Lockstep: a policy that missed the last observation (started late, or its command

@@ -11,7 +11,10 @@ from rclpy.node import Node
 
 from walker_ros import contract
 from walker_ros.agents.errors import ModelError
+from walker_ros.command_history import HistoryObservation
+from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.spin import StartupError, run
+from walker_ros.perturbations import PerturbedEnv
 from walker_ros.walker_env import FALL_REWARD, make_env
 
 ALGORITHMS = ("td3", "qlearning", "mc")
@@ -42,6 +45,12 @@ class TrainerNode(Node):
         self.learning_starts = declare("learning_starts", 10_000).value
         self.dataset = declare("dataset", "").value
         self.offline_updates = declare("offline_updates", 0).value
+        self.command_history = declare("command_history", 0).value
+        self.warm_start = declare("warm_start", "").value
+        self.actor_warmup = declare("actor_warmup", 0).value
+        self.actor_lr = declare("actor_lr", 1e-3).value
+        # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
+        self.conditions = declare_conditions(self)
         if self.algorithm not in ALGORITHMS:
             raise StartupError(f"parameter algorithm must be one of {ALGORITHMS}")
         if self.source not in SOURCES:
@@ -49,8 +58,9 @@ class TrainerNode(Node):
         for name in ("episodes", "checkpoint_interval", "batch_size"):
             if not self.get_parameter(name).value > 0:
                 raise StartupError(f"parameter {name} must be > 0")
-        if self.total_steps < 0 or self.offline_updates < 0:
-            raise StartupError("parameters total_steps and offline_updates must be >= 0")
+        for name in ("total_steps", "offline_updates", "command_history", "actor_warmup"):
+            if self.get_parameter(name).value < 0:
+                raise StartupError(f"parameter {name} must be >= 0")
         self.progress = self.create_publisher(
             DiagnosticArray, contract.TRAINER_PROGRESS, contract.STEP_QOS
         )
@@ -71,16 +81,23 @@ class TrainerNode(Node):
 
     def make_envs(self) -> list:
         if self.source == "local":
-            return [make_env(self.hardcore)]
-        from walker_ros.ros_env import RosWalkerEnv, SimNotResponding
+            if self.conditions.nominal:
+                envs = [make_env(self.hardcore)]
+            else:
+                envs = [PerturbedEnv(self.conditions, self.hardcore)]
+        else:
+            from walker_ros.ros_env import RosWalkerEnv, SimNotResponding
 
-        try:
-            return [
-                RosWalkerEnv(namespace=ns, hardcore=self.hardcore, context=self.context)
-                for ns in self.namespaces
-            ]
-        except SimNotResponding as err:
-            raise StartupError(f"{err}: start `walker-ros sim` (any mode) first") from None
+            try:
+                envs = [
+                    RosWalkerEnv(namespace=ns, hardcore=self.hardcore, context=self.context)
+                    for ns in self.namespaces
+                ]
+            except SimNotResponding as err:
+                raise StartupError(f"{err}: start `walker-ros sim` (any mode) first") from None
+        if self.command_history:
+            envs = [HistoryObservation(env, self.command_history) for env in envs]
+        return envs
 
     def train(self, stopped: Callable[[], bool]) -> Path:
         """Train, then copy the model to OUTPUT/model.pt (td3) or OUTPUT/model.npz."""
@@ -115,8 +132,16 @@ class TrainerNode(Node):
             hardcore=self.hardcore,
             dataset=self.dataset or None,
             offline_updates=self.offline_updates,
+            conditions={n: str(s) for n, s in self.conditions.spans.items()},
+            warm_start=self.warm_start or None,
         )
-        agent_cfg = TD3Config(batch_size=self.batch_size, learning_starts=self.learning_starts)
+        agent_cfg = TD3Config(
+            batch_size=self.batch_size,
+            learning_starts=self.learning_starts,
+            random_start=not self.warm_start,
+            actor_warmup=self.actor_warmup,
+            actor_lr=self.actor_lr,
+        )
         try:
             train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)
         except ModelError as err:  # an unusable dataset file

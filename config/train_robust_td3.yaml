@@ -1,0 +1,33 @@
+# The robust TD3 recipe (docs/models.md, "td3_robust"): the shipped nominal actor, warm-started
+# with a command history, trained under domain randomization over the robustness suite's
+# ranges. Noise ranges are 0..0.03 observation units per sensor, in each message's units.
+#   walker-ros trainer --ros-args --params-file config/train_robust_td3.yaml
+trainer:
+  ros__parameters:
+    algorithm: td3
+    output: runs/td3_robust
+    total_steps: 1000000
+    seed: 0
+    command_history: 2
+    warm_start: walker_ros/models/td3.pt
+    actor_warmup: 20000
+    actor_lr: 0.0003
+    learning_starts: 10000
+    checkpoint_interval: 20000
+    eval_interval: 20000
+    eval_episodes: 10
+    perturb:
+      noise:
+        hull_angle: [0.0, 0.03]
+        hull_angular_velocity: [0.0, 0.75]
+        hull_velocity: [0.0, 0.25]
+        joint_position: [0.0, 0.03]
+        joint_velocity: [0.0, 0.12]
+        lidar: [0.0, 0.16]
+      effort_noise: [0.0, 10.0]
+      command_delay: [0, 2]
+      command_drop: [0.0, 0.2]
+      motor_strength: [0.7, 1.3]
+      control_period: [1, 3]
+      push_impulse: [0.0, 10.0]
+      push_interval: 2.0

@@ -1,0 +1,179 @@
+"""`walker-ros robustness`: a policy against what real robots bring, row by row.
+
+A fixed suite: nominal, each condition of `walker_ros.perturbations` at two or three levels
+(the middle one is the level the targets name), and a combined row. Every row runs the same
+episodes (`evaluate` from one seed), so rows and policies compare on equal terms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+from tqdm import tqdm
+
+from walker_ros.evaluation import evaluate
+from walker_ros.perturbations import Conditions, observation_noise
+from walker_ros.policies import POLICIES, load_act
+
+
+@dataclass(frozen=True)
+class Row:
+    condition: str
+    level: str
+    values: dict
+    middle: bool = False  # the suite's middle level: the one the targets are set at
+
+
+SUITE = (
+    Row("nominal", "-", {}),
+    Row("sensor noise", "0.01", observation_noise(0.01)),
+    Row("sensor noise", "0.02", observation_noise(0.02), middle=True),
+    Row("sensor noise", "0.05", observation_noise(0.05)),
+    Row("command delay", "20 ms", {"command_delay": 1}, middle=True),
+    Row("command delay", "40 ms", {"command_delay": 2}),
+    Row("effort noise", "4 N*m", {"effort_noise": 4.0}),
+    Row("effort noise", "8 N*m", {"effort_noise": 8.0}, middle=True),
+    Row("motor strength", "60%", {"motor_strength": 0.6}),
+    Row("motor strength", "80%", {"motor_strength": 0.8}, middle=True),
+    Row("motor strength", "120%", {"motor_strength": 1.2}, middle=True),
+    Row("control rate", "25 Hz", {"control_period": 2}, middle=True),
+    Row("control rate", "16.7 Hz", {"control_period": 3}),
+    Row("pushes", "5 N*s", {"push_impulse": 5.0}),
+    Row("pushes", "7.5 N*s", {"push_impulse": 7.5}, middle=True),
+    Row("pushes", "10 N*s", {"push_impulse": 10.0}),
+    Row("command drop", "10%", {"command_drop": 0.1}),
+    Row("command drop", "30%", {"command_drop": 0.3}, middle=True),
+    Row(
+        "combined",
+        "20 ms + noise 0.02 + 90%",
+        {"command_delay": 1, **observation_noise(0.02), "motor_strength": 0.9},
+    ),
+)
+
+
+def run_row(policy: str, model: str | None, row: Row, episodes: int, seed: int) -> dict:
+    """One row's summary (a fresh policy: its command history starts empty)."""
+    act = load_act(policy, model, seed)
+    summary = evaluate(act, episodes, seed, conditions=Conditions.parse(row.values)).summary()
+    return {"condition": row.condition, "level": row.level, "middle": row.middle, **summary}
+
+
+def run_suite(
+    policy: str, model: str | None, episodes: int, seed: int, jobs: int = 1, progress=None
+) -> list[dict]:
+    """Every row of SUITE, in order; rows run in `jobs` processes."""
+    if jobs <= 1:
+        rows = []
+        for row in SUITE:
+            rows.append(run_row(policy, model, row, episodes, seed))
+            if progress is not None:
+                progress(rows[-1])
+        return rows
+    with ProcessPoolExecutor(jobs) as pool:
+        futures = [pool.submit(run_row, policy, model, r, episodes, seed) for r in SUITE]
+        rows = []
+        for future in futures:
+            rows.append(future.result())
+            if progress is not None:
+                progress(rows[-1])
+        return rows
+
+
+def format_table(label: str, rows: list[dict]) -> str:
+    lines = [
+        f"{label}",
+        f"{'condition':<16}{'level':<26}{'mean':>8}{'std':>8}{'falls':>7}{'finish':>8}",
+    ]
+    for r in rows:
+        mark = "*" if r["middle"] else " "
+        lines.append(
+            f"{r['condition']:<16}{r['level'] + mark:<26}{r['mean']:>8.1f}{r['std']:>8.1f}"
+            f"{r['fall_rate']:>7.0%}{r['finish_rate']:>8.0%}"
+        )
+    return "\n".join(lines)
+
+
+def plot(results: dict[str, list[dict]], path: str) -> None:
+    """Return and fall rate against level, a panel per condition, a line per policy."""
+    from matplotlib.figure import Figure  # the Agg canvas, no pyplot and no display
+
+    conditions = [c for c in dict.fromkeys(r.condition for r in SUITE) if c != "combined"]
+    conditions.remove("nominal")
+    fig = Figure(figsize=(3.2 * len(conditions), 6), layout="constrained")
+    axes = fig.subplots(2, len(conditions), squeeze=False)
+    for label, rows in results.items():
+        nominal = rows[0]
+        for j, condition in enumerate(conditions):
+            picked = [nominal] + [r for r in rows if r["condition"] == condition]
+            levels = ["none"] + [r["level"] for r in picked[1:]]
+            axes[0, j].plot(levels, [r["mean"] for r in picked], marker="o", label=label)
+            axes[1, j].plot(levels, [r["fall_rate"] for r in picked], marker="o", label=label)
+            axes[0, j].set_title(condition)
+    for j in range(len(conditions)):
+        axes[0, j].axhline(300, color="gray", lw=0.5, ls="--")
+        axes[1, j].set_ylim(-0.05, 1.05)
+        axes[1, j].set_xlabel("level")
+    axes[0, 0].set_ylabel("mean return")
+    axes[1, 0].set_ylabel("fall rate")
+    axes[0, 0].legend(fontsize="small")
+    fig.savefig(path, dpi=90)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--policy",
+        action="append",
+        choices=POLICIES,
+        required=True,
+        help="learner to test (repeatable: one line per policy in the plot)",
+    )
+    parser.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        help="model file or shipped name (e.g. robust) for each --policy, in order",
+    )
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per row (100)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every row's episodes (0)")
+    parser.add_argument(
+        "--jobs", type=int, default=min(2, os.cpu_count() or 1), help="processes (rows at once)"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", metavar="OUT.png", help="draw return and fall rate by level")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the robustness suite: a table per policy (* marks the targets' middle levels)."""
+    if args.episodes < 1 or args.jobs < 1:
+        print("error: --episodes and --jobs must be at least 1", file=sys.stderr)
+        return 2
+    if args.model and len(args.model) != len(args.policy):
+        print("error: give one --model per --policy, or none", file=sys.stderr)
+        return 2
+    models = args.model or [None] * len(args.policy)
+    for policy, model in zip(args.policy, models):
+        load_act(policy, model, args.seed)  # a bad model is one line before any work
+    results: dict[str, list[dict]] = {}
+    total = len(SUITE) * args.episodes * len(args.policy)
+    with tqdm(total=total, unit="ep", file=sys.stderr, desc="robustness") as bar:
+        for policy, model in zip(args.policy, models):
+            label = policy if model is None else f"{policy} ({model})"
+
+            def progress(row: dict) -> None:
+                bar.set_postfix_str(f"{row['condition']} {row['level']}: {row['mean']:.0f}")
+                bar.update(row["episodes"])
+
+            rows = run_suite(policy, model, args.episodes, args.seed, args.jobs, progress)
+            results[label] = rows
+    if args.plot:
+        plot(results, args.plot)
+    if args.json:
+        print(json.dumps({"episodes": args.episodes, "seed": args.seed, "policies": results}))
+    else:
+        print("\n\n".join(format_table(label, rows) for label, rows in results.items()))
+    return 0
