@@ -65,6 +65,11 @@ def test_colcon_installs_the_ament_layout(colcon_install):
     assert (prefix / "share/ament_index/resource_index/packages/walker_ros").is_file()
     assert (prefix / "share/walker_ros/package.xml").is_file()
     assert list((prefix / "share/walker_ros/msg_docs").glob("*.md"))
+    for launch in ("walk.launch.py", "train.launch.py"):
+        assert (prefix / "share/walker_ros/launch" / launch).is_file()
+    for config in ("walk.yaml", "train_ros.yaml"):
+        assert (prefix / "share/walker_ros/config" / config).is_file()
+    assert (prefix / "share/walker_ros/rviz/walker.rviz").is_file()
     for exe in EXECUTABLES:
         assert os.access(prefix / "lib/walker_ros" / exe, os.X_OK), exe
 
@@ -84,6 +89,30 @@ def test_ros2_run_finds_every_executable(colcon_install):
         check=True,
     )
     assert out.stdout.strip() == "True"
+
+
+def test_setup_bash_sets_up_the_install_space(colcon_install):
+    """What the README says: `source install/setup.bash`, then the executables (here the bag
+    tools, as `ros2 run walker_ros walker-ros bag` finds them) run from the install space."""
+    assert (colcon_install / "setup.bash").is_file()
+    script = (
+        'source "$1/setup.bash" && '
+        'prefix=$("$2" -c "from ament_index_python import get_package_prefix as p;'
+        " print(p('walker_ros'))\") && "
+        '"$prefix/lib/walker_ros/walker-ros" bag --help && '
+        '"$2" -c "import walker_ros; print(walker_ros.__file__)"'
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "PYTHONPATH")}
+    out = subprocess.run(
+        ["bash", "-c", script, "bash", str(colcon_install), sys.executable],
+        env=env,
+        cwd=colcon_install,
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "usage: walker-ros bag" in out.stdout
+    assert Path(out.stdout.strip().splitlines()[-1]).is_relative_to(colcon_install)
 
 
 def test_installed_code_is_the_one_that_runs(colcon_install):

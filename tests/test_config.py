@@ -1,0 +1,65 @@
+"""The shipped parameter files (config/) start the nodes they name, through `--params-file`
+as `ros2 run` and launch pass them."""
+
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from conftest import next_domain_id
+from rclpy.parameter import Parameter
+
+from walker_ros.nodes.recorder import RecorderNode
+from walker_ros.nodes.sim import SimNode
+from walker_ros.nodes.trainer import TrainerNode
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+
+@pytest.fixture
+def params_context(request):
+    """A context initialised with `--ros-args --params-file <config/NAME>`."""
+    context = rclpy.Context()
+    args = ["walker-ros", "--ros-args", "--params-file", str(CONFIG / request.param)]
+    rclpy.init(args=args, context=context, domain_id=next_domain_id())
+    nodes = []
+    yield context, nodes
+    for node in nodes:
+        node.destroy_node()
+    context.try_shutdown()
+
+
+def file_parameters(name: str, node: str) -> dict:
+    return yaml.safe_load((CONFIG / name).read_text())[node]["ros__parameters"]
+
+
+def assert_parameters(node, expected: dict) -> None:
+    for key, value in expected.items():
+        assert node.get_parameter(key).value == value, key
+
+
+@pytest.mark.parametrize("params_context", ["walk.yaml"], indirect=True)
+def test_walk_yaml_starts_the_sim_and_the_recorder(params_context, tmp_path):
+    context, nodes = params_context
+    sim = SimNode(context=context)
+    nodes.append(sim)
+    assert_parameters(sim, file_parameters("walk.yaml", "sim"))
+    assert sim.mode == "realtime" and sim.markers_every == 5
+    output = Parameter("output", value=str(tmp_path / "bag"))
+    recorder = RecorderNode(context=context, parameter_overrides=[output])
+    nodes.append(recorder)
+    assert_parameters(recorder, file_parameters("walk.yaml", "recorder"))
+
+
+@pytest.mark.parametrize("params_context", ["train_ros.yaml"], indirect=True)
+def test_train_ros_yaml_starts_namespaced_sims_and_the_trainer(params_context):
+    context, nodes = params_context
+    for namespace in ("/w1", "/w2"):
+        sim = SimNode(context=context, namespace=namespace)
+        nodes.append(sim)
+        assert_parameters(sim, file_parameters("train_ros.yaml", "/**/sim"))
+        assert sim.mode == "lockstep" and not sim.publish_clock
+    trainer = TrainerNode(context=context)
+    nodes.append(trainer)
+    assert_parameters(trainer, file_parameters("train_ros.yaml", "trainer"))
+    assert trainer.namespaces == ["/w1", "/w2"]
