@@ -1,6 +1,7 @@
 # The robust TD3 recipe (docs/models.md, "td3_robust"): the shipped nominal actor, warm-started
 # with a command history, trained under domain randomization over the robustness suite's
-# ranges. Noise ranges are 0..0.03 observation units per sensor, in each message's units.
+# ranges, widened from nominal to full over the first 300k steps (curriculum_steps). Noise
+# ranges are 0..0.03 observation units per sensor, in each message's units.
 #   walker-ros trainer --ros-args --params-file config/train_robust_td3.yaml
 trainer:
   ros__parameters:
@@ -12,6 +13,7 @@ trainer:
     warm_start: walker_ros/models/td3.pt
     actor_warmup: 20000
     actor_lr: 0.0003
+    curriculum_steps: 300000
     learning_starts: 10000
     checkpoint_interval: 20000
     eval_interval: 20000
@@ -26,8 +28,8 @@ trainer:
         lidar: [0.0, 0.16]
       effort_noise: [0.0, 10.0]
       command_delay: [0, 2]
-      command_drop: [0.0, 0.2]
+      command_drop: [0.0, 0.3]
       motor_strength: [0.7, 1.3]
-      control_period: [1, 3]
-      push_impulse: [0.0, 10.0]
+      control_period: [1, 2]
+      push_impulse: [0.0, 9.0]
       push_interval: 2.0

@@ -1,5 +1,7 @@
 """Each real-robot condition changes what it should and nothing else; nominal is Gymnasium."""
 
+import json
+
 import numpy as np
 import pytest
 from conftest import next_domain_id
@@ -13,9 +15,11 @@ from walker_ros.perturbations import (
     PerturbationError,
     PerturbedEnv,
     PerturbedWalker,
+    Span,
     observation_noise,
 )
 from walker_ros.policies import load_act
+from walker_ros.robustness import SUITE
 from walker_ros.walker_env import WalkerSim
 
 
@@ -251,3 +255,25 @@ def test_evaluate_takes_conditions_on_the_command_line(capsys):
     assert cli.main([*args, "--perturb", "motor_strength=0.5"]) == 0
     assert cli.main([*args, "--perturb", "motor_strength=0"]) == 2
     assert "motor_strength: must be > 0" in capsys.readouterr().err
+
+
+def test_a_curriculum_widens_the_conditions_from_nominal():
+    spec = Conditions.parse({"motor_strength": "0.7..1.3", "command_delay": [0, 2]})
+    assert spec.scaled(0.0).spans["motor_strength"] == Span(1.0, 1.0)
+    assert spec.scaled(0.5).spans["motor_strength"] == Span(0.85, 1.15)
+    assert spec.scaled(0.5).spans["command_delay"] == Span(0, 1)
+    assert spec.scaled(1.0) == spec
+    env = PerturbedEnv(spec)
+    env.set_difficulty(0.0)
+    env.reset(seed=1)
+    assert env.walker.in_force() == {}
+
+
+def test_robustness_suite_prints_a_row_per_level(capsys, tmp_path):
+    plot = tmp_path / "robustness.png"
+    argv = ["robustness", "--policy", "random", "--episodes", "1", "--jobs", "1"]
+    assert cli.main([*argv, "--json", "--plot", str(plot)]) == 0
+    rows = json.loads(capsys.readouterr().out)["policies"]["random"]
+    assert [(r["condition"], r["level"]) for r in rows] == [(r.condition, r.level) for r in SUITE]
+    assert all(r["fall_rate"] == 1.0 for r in rows)  # random control falls under any condition
+    assert plot.stat().st_size > 10_000

@@ -223,3 +223,13 @@ def test_a_bad_dataset_is_a_startup_error(ros, tmp_path):
     )
     with pytest.raises(StartupError, match="not a walker_ros dataset"):
         trainer.train(lambda: False)
+
+
+def test_the_numpy_actor_acts_as_the_torch_one():
+    from walker_ros.agents.td3 import NumpyActor
+    from walker_ros.models import default_model
+
+    agent = TD3.load_policy(default_model("td3"))
+    fast = NumpyActor(agent.actor)
+    for obs in np.random.default_rng(0).normal(size=(100, 24)).astype(np.float32):
+        np.testing.assert_allclose(fast(obs), agent.predict(obs), atol=1e-4)

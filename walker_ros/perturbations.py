@@ -200,6 +200,18 @@ class Conditions:
             values[c.name] = c.nominal if span is None else span.draw(rng, c.integer)
         return values
 
+    def scaled(self, fraction: float) -> Conditions:
+        """Every span moved `fraction` of the way from nominal (a training curriculum);
+        whole-number conditions round their bounds."""
+        spans = {}
+        for name, span in self.spans.items():
+            c = BY_NAME[name]
+            low, high = (c.nominal + fraction * (x - c.nominal) for x in (span.low, span.high))
+            if c.integer:
+                low, high = round(low), round(high)
+            spans[name] = Span(low, high)
+        return Conditions(spans)
+
     def describe(self) -> str:
         return ", ".join(f"{n}={s}" for n, s in self.spans.items()) or "nominal"
 
@@ -361,9 +373,14 @@ class PerturbedEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(self, conditions: Conditions | None = None, hardcore: bool = False):
+        self.conditions = conditions or Conditions()
         self.walker = PerturbedWalker(conditions, hardcore)
         self.observation_space = self.walker.env.observation_space
         self.action_space = self.walker.env.action_space
+
+    def set_difficulty(self, fraction: float) -> None:
+        """From the next reset on, the conditions are `fraction` of the way from nominal."""
+        self.walker.conditions = self.conditions.scaled(fraction)
 
     def reset(self, *, seed: int | None = None, options=None):
         super().reset(seed=seed)

@@ -27,7 +27,7 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
     if policy == "td3":
         import torch
 
-        from walker_ros.agents.td3 import TD3
+        from walker_ros.agents.td3 import TD3, NumpyActor
         from walker_ros.command_history import CommandHistory, HistoryAct
 
         torch.set_num_threads(1)
@@ -36,7 +36,8 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
             length = CommandHistory.length_for(agent.obs_dim)
         except ValueError as err:
             raise ModelError(f"{path}: {err}") from None
-        return HistoryAct(agent.predict, length) if length else agent.predict
+        actor = NumpyActor(agent.actor)
+        return HistoryAct(actor, length) if length else actor
     from walker_ros.agents.tabular import MonteCarlo, QLearning
 
     if policy == "qlearning":

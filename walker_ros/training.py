@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from walker_ros.agents.errors import ModelError
-from walker_ros.agents.td3 import TD3, TD3Config, load_tensors, save_tensors
+from walker_ros.agents.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
 from walker_ros.command_history import CommandHistory, HistoryAct
 from walker_ros.evaluation import evaluate
 from walker_ros.perturbations import Conditions
@@ -59,6 +59,9 @@ class TrainConfig:
     walker_ros.perturbations); the training env is the caller's."""
     warm_start: str | None = None
     """A TD3 policy file whose actor the learner starts from (see TD3.warm_start)."""
+    curriculum_steps: int = 0
+    """Envs with set_difficulty (PerturbedEnv) widen their conditions from nominal to full
+    over this many steps (0: full from the start)."""
 
 
 def step_outcome(terminated: bool, reward: float, info: dict) -> str:
@@ -175,7 +178,11 @@ def train_td3(
     obs = [e.reset(seed=cfg.seed + episode + i)[0] for i, e in enumerate(envs)]
     ep_return, ep_len = [0.0] * len(envs), [0] * len(envs)
     losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
+    curriculum = [e.unwrapped for e in envs if hasattr(e.unwrapped, "set_difficulty")]
     while step < cfg.total_steps and not should_stop():
+        if cfg.curriculum_steps and step < cfg.curriculum_steps + len(envs):
+            for env_ in curriculum:
+                env_.set_difficulty(min(1.0, step / cfg.curriculum_steps))
         actions = [agent.explore(o, step) for o in obs]
         for i, (next_obs, reward, terminated, truncated, info) in enumerate(
             step_all(envs, actions)
@@ -212,7 +219,8 @@ def train_td3(
                 obs[i], _ = envs[i].reset()
                 ep_return[i], ep_len[i] = 0.0, 0
             if cfg.eval_interval and step % cfg.eval_interval == 0:
-                act = HistoryAct(agent.predict, history) if history else agent.predict
+                actor = NumpyActor(agent.actor)  # a snapshot, fast at batch size 1
+                act = HistoryAct(actor, history) if history else actor
                 result = evaluate(
                     act, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore, conditions=conditions
                 )

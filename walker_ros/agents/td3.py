@@ -71,6 +71,23 @@ class Actor(nn.Module):
         return torch.tanh(self.out(h.float()))
 
 
+class NumpyActor:
+    """The actor's forward pass in numpy for one observation at a time (deployment): torch's
+    per-call overhead makes it several times slower at batch size 1."""
+
+    def __init__(self, actor: Actor):
+        self.layers = [
+            (layer.weight.detach().numpy().T.copy(), layer.bias.detach().numpy().copy())
+            for layer in (actor.fc1, actor.fc2, actor.out)
+        ]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        (w1, b1), (w2, b2), (w3, b3) = self.layers
+        h = np.maximum(np.asarray(obs, dtype=np.float32) @ w1 + b1, 0.0)
+        h = np.maximum(h @ w2 + b2, 0.0)
+        return np.tanh(h @ w3 + b3)
+
+
 class Critic(nn.Module):
     """Q(s, a): one of the twin critics."""
 

@@ -49,6 +49,7 @@ class TrainerNode(Node):
         self.warm_start = declare("warm_start", "").value
         self.actor_warmup = declare("actor_warmup", 0).value
         self.actor_lr = declare("actor_lr", 1e-3).value
+        self.curriculum_steps = declare("curriculum_steps", 0).value
         # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
         self.conditions = declare_conditions(self)
         if self.algorithm not in ALGORITHMS:
@@ -58,7 +59,14 @@ class TrainerNode(Node):
         for name in ("episodes", "checkpoint_interval", "batch_size"):
             if not self.get_parameter(name).value > 0:
                 raise StartupError(f"parameter {name} must be > 0")
-        for name in ("total_steps", "offline_updates", "command_history", "actor_warmup"):
+        nonnegative = (
+            "total_steps",
+            "offline_updates",
+            "command_history",
+            "actor_warmup",
+            "curriculum_steps",
+        )
+        for name in nonnegative:
             if self.get_parameter(name).value < 0:
                 raise StartupError(f"parameter {name} must be >= 0")
         self.progress = self.create_publisher(
@@ -134,6 +142,7 @@ class TrainerNode(Node):
             offline_updates=self.offline_updates,
             conditions={n: str(s) for n, s in self.conditions.spans.items()},
             warm_start=self.warm_start or None,
+            curriculum_steps=self.curriculum_steps,
         )
         agent_cfg = TD3Config(
             batch_size=self.batch_size,

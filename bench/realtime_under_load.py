@@ -1,0 +1,103 @@
+"""Falls over ROS when the policy's answers come late: `sim` (realtime, x4) and `td3_policy`
+in their own processes while busy processes compete for the cores, once per model, in the
+same run. Prints each model's fall rate and mean return over the episodes. Not a test.
+
+Usage: python bench/realtime_under_load.py [--busy 8] [--episodes 20] [--models nominal robust]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+from walker_ros import contract
+from walker_ros.hardware import cpu_name
+
+DOMAIN_ID = 93
+WALKER_ROS = str(Path(sys.executable).with_name("walker-ros"))
+
+
+def busy_processes(n: int) -> list[subprocess.Popen]:
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
+def run_model(model: str, episodes: int, seed: int, rate: float) -> list:
+    """Episodes of sim + td3_policy (model) in two processes, as their episode messages say."""
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)}
+    log = ["--log-level", "warn"]
+    sim_args = ["-p", f"real_time_factor:={rate}", "-p", f"seed:={seed}", *log]
+    policy_args = ["-p", f"model:={model}", *log] if model else log
+    children = [
+        subprocess.Popen([WALKER_ROS, "sim", "--ros-args", *sim_args], env=env),
+        subprocess.Popen([WALKER_ROS, "td3_policy", "--ros-args", *policy_args], env=env),
+    ]
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    node = Node("bench_listener", context=context)
+    summaries = []
+    node.create_subscription(
+        DiagnosticArray,
+        contract.EPISODE,
+        lambda m: summaries.append(contract.episode_summary(m)),
+        contract.STEP_QOS,
+    )
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + episodes * 1600 / (50 * rate) * 3 + 60
+    try:
+        while len(summaries) < episodes and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        for child in children:
+            child.send_signal(signal.SIGINT)
+        for child in children:
+            child.wait(timeout=30)
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    return summaries[:episodes]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--busy", type=int, default=8, help="busy processes beside (8)")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per model (20)")
+    parser.add_argument("--models", nargs="+", default=["nominal", "robust"])
+    parser.add_argument("--rate", type=float, default=4.0, help="real_time_factor (4)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print(
+        f"{cpu_name()}, {os.cpu_count()} cores, {args.busy} busy processes, "
+        f"real_time_factor {args.rate}"
+    )
+    load = busy_processes(args.busy)
+    try:
+        for model in args.models:
+            name = "" if model == "nominal" else model  # "": the shipped default
+            episodes = run_model(name, args.episodes, args.seed, args.rate)
+            falls = sum(e.outcome == "fell" for e in episodes)
+            mean = sum(e.episode_return for e in episodes) / max(len(episodes), 1)
+            print(
+                f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f}",
+                flush=True,
+            )
+    finally:
+        for p in load:
+            p.kill()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
