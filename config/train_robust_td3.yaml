@@ -1,7 +1,8 @@
-# The robust TD3 recipe (docs/models.md, "td3_robust"): the shipped nominal actor, warm-started
-# with a command history, trained under domain randomization over the robustness suite's
-# ranges, widened from nominal to full over the first 300k steps (curriculum_steps). Noise
-# ranges are 0..0.03 observation units per sensor, in each message's units.
+# The robust TD3 recipe (docs/models.md, "td3_robust"): the nominal recipe (the trainer's
+# defaults) with the last two commands in the actor's input, trained under domain
+# randomization over the robustness suite's ranges, widened from nominal to full over the
+# first 400k steps (curriculum_steps). Noise ranges are 0..0.03 observation units per
+# sensor, in each message's units.
 #   walker-ros trainer --ros-args --params-file config/train_robust_td3.yaml
 trainer:
   ros__parameters:
@@ -10,10 +11,7 @@ trainer:
     total_steps: 1000000
     seed: 0
     command_history: 2
-    warm_start: walker_ros/models/td3.pt
-    actor_warmup: 20000
-    actor_lr: 0.0003
-    curriculum_steps: 300000
+    curriculum_steps: 400000
     learning_starts: 10000
     checkpoint_interval: 20000
     eval_interval: 20000

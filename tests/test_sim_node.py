@@ -260,6 +260,29 @@ def test_realtime_holds_still_until_the_first_command(ros):
     assert ros.spin_until(lambda: len(listener.rewards) > 10)  # then it runs at its rate
 
 
+@pytest.mark.parametrize(
+    "name, value", [("perturb.command_delay", -1), ("perturb.motor_strength", "0.5..x")]
+)
+def test_bad_conditions_are_a_startup_error(ros, name, value):
+    from walker_ros.nodes.spin import StartupError
+
+    with pytest.raises(StartupError, match=f"parameter {name}"):
+        ros.add(SimNode, parameter_overrides=lockstep(**{name: value}))
+
+
+def test_the_episode_message_says_which_conditions_were_in_force(ros):
+    conditions = {"perturb.motor_strength": [0.7, 0.9], "perturb.command_delay": 1}
+    sim = ros.add(SimNode, parameter_overrides=lockstep(**conditions))
+    listener = ros.add(Listener)
+    ros.add(PolicyNode, "random_policy", policy_act("random"))
+    assert ros.spin_until(lambda: len(listener.episodes) >= 2, timeout=30)
+    for episode in listener.episodes:
+        assert episode.conditions.keys() == {"motor_strength", "command_delay"}
+        assert 0.7 <= episode.conditions["motor_strength"] <= 0.9
+        assert episode.conditions["command_delay"] == 1.0
+    assert sim.describe_parameter("perturb.command_delay").read_only
+
+
 def test_bad_mode_is_a_startup_error(ros):
     from walker_ros.nodes.spin import StartupError
 

@@ -185,9 +185,6 @@ class Conditions:
             values[name.strip()] = value
         return cls.parse(values)
 
-    def __or__(self, other: Conditions) -> Conditions:
-        return Conditions({**self.spans, **other.spans})
-
     @property
     def nominal(self) -> bool:
         return not self.spans
@@ -211,9 +208,6 @@ class Conditions:
                 low, high = round(low), round(high)
             spans[name] = Span(low, high)
         return Conditions(spans)
-
-    def describe(self) -> str:
-        return ", ".join(f"{n}={s}" for n, s in self.spans.items()) or "nominal"
 
 
 def observation_noise(level: float) -> dict[str, float]:

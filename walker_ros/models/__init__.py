@@ -3,21 +3,23 @@
 from pathlib import Path
 
 MODELS_DIR = Path(__file__).resolve().parent
-FILES = {"td3": "td3.pt", "qlearning": "qlearning.npz", "mc": "monte_carlo.npz"}
+# Per policy, the shipped models by name; "nominal" is the default.
+SHIPPED = {
+    "td3": {"nominal": "td3.pt", "robust": "td3_robust.pt"},
+    "qlearning": {"nominal": "qlearning.npz"},
+    "mc": {"nominal": "monte_carlo.npz"},
+}
 
 
 def default_model(policy: str) -> Path:
     """Where the shipped model of `policy` lives."""
-    return MODELS_DIR / FILES[policy]
+    return MODELS_DIR / SHIPPED[policy]["nominal"]
 
 
 def model_path(policy: str, model: str | Path | None = None) -> Path:
-    """A model file: `model` itself, the shipped variant it names ('robust' is td3_robust.pt
-    for td3), or the shipped default when empty."""
+    """A model file: `model` itself, the shipped model it names (td3: 'nominal', 'robust'),
+    or the shipped default when empty."""
     if not model:
         return default_model(policy)
-    default = default_model(policy)
-    variant = MODELS_DIR / f"{default.stem}_{model}{default.suffix}"
-    if "/" not in str(model) and variant.is_file():
-        return variant
-    return Path(model)
+    named = SHIPPED.get(policy, {}).get(str(model))
+    return MODELS_DIR / named if named else Path(model)
