@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -14,6 +15,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from walker_ros.agents.errors import ModelError
 from walker_ros.agents.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
@@ -178,6 +180,8 @@ def train_td3(
     obs = [e.reset(seed=cfg.seed + episode + i)[0] for i, e in enumerate(envs)]
     ep_return, ep_len = [0.0] * len(envs), [0] * len(envs)
     losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
+    # On a terminal only (disable=None): steps/s, elapsed, remaining, the last evaluation.
+    bar = tqdm(total=cfg.total_steps, initial=step, unit="step", disable=None, file=sys.stderr)
     curriculum = [e.unwrapped for e in envs if hasattr(e.unwrapped, "set_difficulty")]
     while step < cfg.total_steps and not should_stop():
         if cfg.curriculum_steps and step < cfg.curriculum_steps + len(envs):
@@ -216,6 +220,7 @@ def train_td3(
                 if on_episode is not None:
                     on_episode(row)
                 episode += 1
+                bar.update(step - bar.n)
                 obs[i], _ = envs[i].reset()
                 ep_return[i], ep_len[i] = 0.0, 0
             if cfg.eval_interval and step % cfg.eval_interval == 0:
@@ -237,11 +242,13 @@ def train_td3(
                     }
                 )
                 log(f"step {step}: eval mean {returns.mean():.1f} +- {returns.std():.1f}")
+                bar.set_postfix_str(f"eval {returns.mean():.1f}")
                 if returns.mean() > best_mean:
                     best_mean = float(returns.mean())
                     save_tensors(agent.policy_state(), out / "best.pt")
             if step % cfg.checkpoint_interval == 0:
                 save_checkpoint()
+    bar.close()
     save_checkpoint()
     if step >= cfg.total_steps:
         save_tensors(agent.policy_state(), out / "final.pt")
