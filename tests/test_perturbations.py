@@ -275,5 +275,7 @@ def test_robustness_suite_prints_a_row_per_level(capsys, tmp_path):
     assert cli.main([*argv, "--json", "--plot", str(plot)]) == 0
     rows = json.loads(capsys.readouterr().out)["policies"]["random"]
     assert [(r["condition"], r["level"]) for r in rows] == [(r.condition, r.level) for r in SUITE]
-    assert all(r["fall_rate"] == 1.0 for r in rows)  # random control falls under any condition
+    assert all(r["episodes"] == 1 for r in rows)
+    # random control ignores what it senses: noise changes nothing, a delay does
+    assert rows[2]["returns"] == rows[0]["returns"] != rows[4]["returns"]
     assert plot.stat().st_size > 10_000
