@@ -26,28 +26,33 @@ class Row:
     condition: str
     level: str
     values: dict
+    x: float = 0.0  # where the level sits on the plot's axis
     middle: bool = False  # the suite's middle level: the one the targets are set at
+
+
+# Where nominal sits on each condition's axis, and its label (default: 0, "none").
+NOMINAL_AT = {"motor strength": (1.0, "100%"), "control rate": (1.0, "50 Hz")}
 
 
 SUITE = (
     Row("nominal", "-", {}),
-    Row("sensor noise", "0.01", observation_noise(0.01)),
-    Row("sensor noise", "0.02", observation_noise(0.02), middle=True),
-    Row("sensor noise", "0.05", observation_noise(0.05)),
-    Row("command delay", "20 ms", {"command_delay": 1}, middle=True),
-    Row("command delay", "40 ms", {"command_delay": 2}),
-    Row("effort noise", "4 N*m", {"effort_noise": 4.0}),
-    Row("effort noise", "8 N*m", {"effort_noise": 8.0}, middle=True),
-    Row("motor strength", "60%", {"motor_strength": 0.6}),
-    Row("motor strength", "80%", {"motor_strength": 0.8}, middle=True),
-    Row("motor strength", "120%", {"motor_strength": 1.2}, middle=True),
-    Row("control rate", "25 Hz", {"control_period": 2}, middle=True),
-    Row("control rate", "16.7 Hz", {"control_period": 3}),
-    Row("pushes", "5 N*s", {"push_impulse": 5.0}),
-    Row("pushes", "7.5 N*s", {"push_impulse": 7.5}, middle=True),
-    Row("pushes", "10 N*s", {"push_impulse": 10.0}),
-    Row("command drop", "10%", {"command_drop": 0.1}),
-    Row("command drop", "30%", {"command_drop": 0.3}, middle=True),
+    Row("sensor noise", "0.01", observation_noise(0.01), 0.01),
+    Row("sensor noise", "0.02", observation_noise(0.02), 0.02, middle=True),
+    Row("sensor noise", "0.05", observation_noise(0.05), 0.05),
+    Row("command delay", "20 ms", {"command_delay": 1}, 1, middle=True),
+    Row("command delay", "40 ms", {"command_delay": 2}, 2),
+    Row("effort noise", "4 N*m", {"effort_noise": 4.0}, 4),
+    Row("effort noise", "8 N*m", {"effort_noise": 8.0}, 8, middle=True),
+    Row("motor strength", "60%", {"motor_strength": 0.6}, 0.6),
+    Row("motor strength", "80%", {"motor_strength": 0.8}, 0.8, middle=True),
+    Row("motor strength", "120%", {"motor_strength": 1.2}, 1.2, middle=True),
+    Row("control rate", "25 Hz", {"control_period": 2}, 2, middle=True),
+    Row("control rate", "16.7 Hz", {"control_period": 3}, 3),
+    Row("pushes", "5 N*s", {"push_impulse": 5.0}, 5),
+    Row("pushes", "7.5 N*s", {"push_impulse": 7.5}, 7.5, middle=True),
+    Row("pushes", "10 N*s", {"push_impulse": 10.0}, 10),
+    Row("command drop", "10%", {"command_drop": 0.1}, 0.1),
+    Row("command drop", "30%", {"command_drop": 0.3}, 0.3, middle=True),
     Row(
         "combined",
         "20 ms + noise 0.02 + 90%",
@@ -106,15 +111,19 @@ def plot(results: dict[str, list[dict]], path: str) -> None:
     conditions.remove("nominal")
     fig = Figure(figsize=(3.2 * len(conditions), 6), layout="constrained")
     axes = fig.subplots(2, len(conditions), squeeze=False)
-    for label, rows in results.items():
-        nominal = rows[0]
-        for j, condition in enumerate(conditions):
-            picked = [nominal] + [r for r in rows if r["condition"] == condition]
-            levels = ["none"] + [r["level"] for r in picked[1:]]
-            axes[0, j].plot(levels, [r["mean"] for r in picked], marker="o", label=label)
-            axes[1, j].plot(levels, [r["fall_rate"] for r in picked], marker="o", label=label)
-            axes[0, j].set_title(condition)
-    for j in range(len(conditions)):
+    for j, condition in enumerate(conditions):
+        at, label = NOMINAL_AT.get(condition, (0.0, "none"))
+        points = sorted(
+            [(at, label, 0)]
+            + [(r.x, r.level, i) for i, r in enumerate(SUITE) if r.condition == condition]
+        )
+        for policy, rows in results.items():
+            xs = [x for x, _, _ in points]
+            axes[0, j].plot(xs, [rows[i]["mean"] for *_, i in points], marker="o", label=policy)
+            axes[1, j].plot(xs, [rows[i]["fall_rate"] for *_, i in points], marker="o")
+        for ax in axes[:, j]:
+            ax.set_xticks([x for x, _, _ in points], [name for _, name, _ in points])
+        axes[0, j].set_title(condition)
         axes[0, j].axhline(300, color="gray", lw=0.5, ls="--")
         axes[1, j].set_ylim(-0.05, 1.05)
         axes[1, j].set_xlabel("level")
