@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from conftest import next_domain_id
 
 from walker_ros import cli, contract
 from walker_ros.command_history import CommandHistory, HistoryAct, HistoryObservation
@@ -20,6 +19,7 @@ from walker_ros.perturbations import (
 )
 from walker_ros.policies import load_act
 from walker_ros.robustness import SUITE
+from walker_ros.testing import next_domain_id
 from walker_ros.walker_env import WalkerSim
 
 
@@ -279,3 +279,13 @@ def test_robustness_suite_prints_a_row_per_level(capsys, tmp_path):
     # random control ignores what it senses: noise changes nothing, a delay does
     assert rows[2]["returns"] == rows[0]["returns"] != rows[4]["returns"]
     assert plot.stat().st_size > 10_000
+
+
+def test_robustness_targets_run_in_two_processes_as_in_one(capsys):
+    argv = ["robustness", "--policy", "random", "--episodes", "1", "--targets", "--json"]
+    assert cli.main([*argv, "--jobs", "2"]) == 0
+    two = json.loads(capsys.readouterr().out)["policies"]["random"]
+    assert cli.main([*argv, "--jobs", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["policies"]["random"] == two
+    assert {r["condition"] for r in two} == {r.condition for r in SUITE}
+    assert all(r["middle"] or r["condition"] in ("nominal", "combined") for r in two)

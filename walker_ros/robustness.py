@@ -11,6 +11,7 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -68,25 +69,35 @@ def run_row(policy: str, model: str | None, row: Row, episodes: int, seed: int) 
     return {"condition": row.condition, "level": row.level, "middle": row.middle, **summary}
 
 
+def target_rows() -> tuple[Row, ...]:
+    """Nominal, the middle levels and the combined row: what the targets are set on."""
+    return tuple(r for r in SUITE if r.middle or r.condition in ("nominal", "combined"))
+
+
 def run_suite(
-    policy: str, model: str | None, episodes: int, seed: int, jobs: int = 1, progress=None
+    policy: str,
+    model: str | None,
+    episodes: int,
+    seed: int,
+    jobs: int = 1,
+    progress=None,
+    rows: tuple[Row, ...] = SUITE,
 ) -> list[dict]:
-    """Every row of SUITE, in order; rows run in `jobs` processes."""
+    """Every row of `rows`, in order; rows run in `jobs` processes."""
     if jobs <= 1:
-        rows = []
-        for row in SUITE:
-            rows.append(run_row(policy, model, row, episodes, seed))
-            if progress is not None:
-                progress(rows[-1])
-        return rows
+        return _collect((run_row(policy, model, r, episodes, seed) for r in rows), progress)
     with ProcessPoolExecutor(jobs) as pool:
-        futures = [pool.submit(run_row, policy, model, r, episodes, seed) for r in SUITE]
-        rows = []
-        for future in futures:
-            rows.append(future.result())
-            if progress is not None:
-                progress(rows[-1])
-        return rows
+        futures = [pool.submit(run_row, policy, model, r, episodes, seed) for r in rows]
+        return _collect((f.result() for f in futures), progress)
+
+
+def _collect(results: Iterable[dict], progress) -> list[dict]:
+    collected = []
+    for result in results:
+        collected.append(result)
+        if progress is not None:
+            progress(result)
+    return collected
 
 
 def format_table(label: str, rows: list[dict]) -> str:
@@ -114,13 +125,15 @@ def plot(results: dict[str, list[dict]], path: str) -> None:
     for j, condition in enumerate(conditions):
         at, label = NOMINAL_AT.get(condition, (0.0, "none"))
         points = sorted(
-            [(at, label, 0)]
-            + [(r.x, r.level, i) for i, r in enumerate(SUITE) if r.condition == condition]
+            [(at, label, ("nominal", "-"))]
+            + [(r.x, r.level, (r.condition, r.level)) for r in SUITE if r.condition == condition]
         )
         for policy, rows in results.items():
-            xs = [x for x, _, _ in points]
-            axes[0, j].plot(xs, [rows[i]["mean"] for *_, i in points], marker="o", label=policy)
-            axes[1, j].plot(xs, [rows[i]["fall_rate"] for *_, i in points], marker="o")
+            by_key = {(r["condition"], r["level"]): r for r in rows}
+            drawn = [(x, by_key[key]) for x, _, key in points if key in by_key]
+            xs = [x for x, _ in drawn]
+            axes[0, j].plot(xs, [r["mean"] for _, r in drawn], marker="o", label=policy)
+            axes[1, j].plot(xs, [r["fall_rate"] for _, r in drawn], marker="o")
         for ax in axes[:, j]:
             ax.set_xticks([x for x, _, _ in points], [name for _, name, _ in points])
         axes[0, j].set_title(condition)
@@ -152,6 +165,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--jobs", type=int, default=min(2, os.cpu_count() or 1), help="processes (rows at once)"
     )
+    parser.add_argument(
+        "--targets", action="store_true", help="only nominal, the middle levels and combined"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="OUT.png", help="draw return and fall rate by level")
 
@@ -168,7 +184,8 @@ def main(args: argparse.Namespace) -> int:
     for policy, model in zip(args.policy, models):
         load_act(policy, model, args.seed)  # a bad model is one line before any work
     results: dict[str, list[dict]] = {}
-    total = len(SUITE) * args.episodes * len(args.policy)
+    rows = target_rows() if args.targets else SUITE
+    total = len(rows) * args.episodes * len(args.policy)
     with tqdm(total=total, unit="ep", file=sys.stderr, desc="robustness") as bar:
         for policy, model in zip(args.policy, models):
             label = policy if model is None else f"{policy} ({model})"
@@ -177,12 +194,13 @@ def main(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(f"{row['condition']} {row['level']}: {row['mean']:.0f}")
                 bar.update(row["episodes"])
 
-            rows = run_suite(policy, model, args.episodes, args.seed, args.jobs, progress)
-            results[label] = rows
+            results[label] = run_suite(
+                policy, model, args.episodes, args.seed, args.jobs, progress, rows
+            )
     if args.plot:
         plot(results, args.plot)
     if args.json:
         print(json.dumps({"episodes": args.episodes, "seed": args.seed, "policies": results}))
     else:
-        print("\n\n".join(format_table(label, rows) for label, rows in results.items()))
+        print("\n\n".join(format_table(label, table) for label, table in results.items()))
     return 0
