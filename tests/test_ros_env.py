@@ -61,3 +61,37 @@ def test_a_third_party_learner_trains_on_it(ros_env):
 def test_no_sim_is_a_clear_timeout(ros):
     with pytest.raises(SimNotResponding, match="set_parameters"):
         RosWalkerEnv(namespace="/nobody", context=ros.context, executor=ros.executor, timeout=1)
+
+
+def test_under_conditions_it_equals_the_in_process_env(ros):
+    """A command that runs two physics steps, a delay: episodes end where PerturbedEnv's do."""
+    from walker_ros.perturbations import Conditions, PerturbedEnv
+
+    values = {"control_period": 2, "command_delay": 1}
+    ros.add(
+        SimNode,
+        parameter_overrides=[Parameter("mode", value="lockstep")]
+        + [Parameter(f"perturb.{k}", value=v) for k, v in values.items()],
+    )
+    env = RosWalkerEnv(context=ros.context, executor=ros.executor)
+    local = PerturbedEnv(Conditions.parse(values))
+    rng = np.random.default_rng(1)
+    try:
+        for seed in (3, None):
+            if seed is not None:
+                local = PerturbedEnv(Conditions.parse(values))
+            obs, _ = env.reset(seed=seed)
+            expected, _ = local.reset(seed=seed)
+            done = False
+            while not done:
+                action = rng.uniform(-1, 1, 4).astype(np.float32) * 0.5
+                obs, reward, terminated, truncated, info = env.step(action)
+                expected, exp_reward, exp_terminated, exp_truncated, exp_info = local.step(action)
+                np.testing.assert_allclose(obs, expected, atol=1e-5, rtol=0)
+                assert reward == pytest.approx(exp_reward, abs=1e-9)
+                assert (terminated, truncated) == (exp_terminated, exp_truncated)
+                assert info["outcome"] in (exp_info["outcome"], "running")
+                done = terminated or truncated
+            assert info["outcome"] == exp_info["outcome"]
+    finally:
+        env.close()

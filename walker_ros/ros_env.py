@@ -86,7 +86,7 @@ class RosWalkerEnv(gym.Env):
         self.reset_client = self.node.create_client(Trigger, contract.RESET)
         self.parameters_client = self.node.create_client(SetParameters, "sim/set_parameters")
         self.last_stamp = -1
-        self.episode_steps = 0
+        self.episode_start = 0
         self._set_sim_parameters(auto_reset=False)
 
     def _on_episode(self, msg: DiagnosticArray) -> None:
@@ -140,7 +140,7 @@ class RosWalkerEnv(gym.Env):
         self.last_stamp = int(match.group(1)) - 1  # the new episode's first observation
         obs = self._next_observation()
         self.rewards.clear()
-        self.episode_steps = 0
+        self.episode_start = self.last_stamp
         return obs, {}
 
     def step(self, action):
@@ -158,12 +158,16 @@ class RosWalkerEnv(gym.Env):
         obs = self._next_observation()
         self._spin_until(lambda: bool(self.rewards), "reward")
         reward = self.rewards.popleft()
-        self.episode_steps += 1
         # The outcome is published before the step's sensors; drain what has arrived. A fall
-        # or the time limit is certain from here, so wait for its message if it is late.
+        # (a command's reward includes the -100, whatever perturb.control_period adds to it)
+        # or the time limit (physics steps, from the stamps) is certain from here, so wait
+        # for its message if it is late.
         for _ in range(3):
             self.executor.spin_once(timeout_sec=0)
-        if reward == FALL_REWARD or self.episode_steps >= self.max_episode_steps:
+        physics_steps = (self.last_stamp - self.episode_start) // contract.stamp_ns(
+            contract.stamp(1)
+        )
+        if reward <= FALL_REWARD / 2 or physics_steps >= self.max_episode_steps:
             self._spin_until(lambda: self.last_stamp in self.outcomes, "episode outcome")
         outcome = self.outcomes.pop(self.last_stamp, None)
         terminated = outcome in ("fell", "finished")
