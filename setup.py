@@ -29,5 +29,6 @@ setup(
     entry_points={
         "console_scripts": [f"{exe} = {target}" for exe, target in EXECUTABLES.items()]
         + ["walker-ros = walker_ros.cli:main"],
+        "pytest11": ["walker_ros = walker_ros.testing"],
     },
 )

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import RosHarness
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from PIL import Image
@@ -21,10 +20,12 @@ from rosbags.highlevel import AnyReader
 
 from walker_ros import bag_cli, bags, cli, contract, render
 from walker_ros.evaluation import evaluate
+from walker_ros.harness import RosHarness
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode, type_name
 from walker_ros.nodes.sim import SimNode
 from walker_ros.policies import load_act
+from walker_ros.testing import next_domain_id
 from walker_ros.walker_env import make_env
 
 SEED = 3  # the sim seed of the recorded runs (the random policy has its own seed 0)
@@ -95,11 +96,8 @@ def record_run(
 def recording(tmp_path_factory):
     """One recorded run shared by the read-only tests (the `ros` fixture's harness)."""
     out = tmp_path_factory.mktemp("bags") / "run"
-    ros = RosHarness()
-    try:
+    with RosHarness(domain_id=next_domain_id()) as ros:
         sim, counts = record_run(ros, out, EPISODES)
-    finally:
-        ros.close()
     return out, sim.physics_steps, counts
 
 

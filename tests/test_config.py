@@ -6,12 +6,12 @@ from pathlib import Path
 import pytest
 import rclpy
 import yaml
-from conftest import next_domain_id
 from rclpy.parameter import Parameter
 
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.trainer import TrainerNode
+from walker_ros.testing import next_domain_id
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 

@@ -4,11 +4,11 @@ import json
 
 import numpy as np
 import pytest
-from conftest import next_domain_id
 
 from walker_ros import cli
 from walker_ros.evaluation import Evaluation, evaluate, evaluate_through_ros
 from walker_ros.policies import load_act
+from walker_ros.testing import next_domain_id
 
 
 @pytest.fixture

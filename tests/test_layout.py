@@ -26,7 +26,7 @@ def colcon_install(tmp_path_factory):
         ROOT,
         src,
         ignore=shutil.ignore_patterns(
-            ".venv", ".git", "build", "install", "log", "*.egg-info", "__pycache__"
+            ".venv", ".git", "build", "install", "log", "*.egg-info", "__pycache__", "examples"
         ),
     )
     result = subprocess.run(

@@ -6,7 +6,6 @@ import re
 
 import numpy as np
 import pytest
-from conftest import next_domain_id
 from PIL import Image as PilImage
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -17,6 +16,7 @@ from walker_ros import cli, contract, render, visualization
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
+from walker_ros.testing import next_domain_id
 from walker_ros.walker_env import make_env
 
 EXPECTED_IDS = {

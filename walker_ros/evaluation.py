@@ -67,8 +67,11 @@ def evaluate(
     """Run `act` in the in-process env for `episodes` episodes, under `conditions`."""
     sim = PerturbedWalker(conditions, hardcore)
     result = Evaluation()
+    reset = getattr(act, "reset", None)
     for index in range(episodes):
         step = sim.reset(seed=seed if index == 0 else None)
+        if reset is not None:
+            reset()  # as a policy node does at each episode's first observation
         total = 0.0
         while not step.done:
             action = np.clip(act(sensed(step)), -1.0, 1.0).astype(np.float32)
@@ -92,62 +95,19 @@ def evaluate_through_ros(
     conditions: Conditions | None = None,
 ) -> Evaluation:
     """Run the sim node and the policy node in lockstep (one process, own context)."""
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.experimental import EventsExecutor
-    from rclpy.parameter import Parameter
-    from rclpy.task import Future
-
+    from walker_ros.harness import RosHarness
     from walker_ros.nodes.conditions import PREFIX
-    from walker_ros.nodes.policy import PolicyNode
-    from walker_ros.nodes.sim import SimNode
-    from walker_ros.nodes.spin import keep_discovery_local, spin_until_done
+    from walker_ros.nodes.policy import policy_node
 
-    keep_discovery_local()
     namespace = f"/walker_ros_eval_{os.getpid()}"  # other walkers in this domain stay apart
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = EventsExecutor(context=context)
-    result = Evaluation()
-    nodes = []
-    done = Future()
-
-    def on_message(msg: DiagnosticArray) -> None:
-        summary = contract.episode_summary(msg)
-        if len(result.returns) < episodes:
-            result.add(summary.episode_return, summary.outcome, summary.steps)
-            if on_episode is not None:
-                on_episode(summary.index, summary.episode_return, summary.outcome, summary.steps)
-        if len(result.returns) == episodes and not done.done():
-            done.set_result(True)
-
-    try:
-        policy_node = PolicyNode(
-            "evaluated_policy", lambda node: act, context=context, namespace=namespace
-        )
-        nodes.append(policy_node)
-        policy_node.create_subscription(
-            DiagnosticArray, contract.EPISODE, on_message, contract.STEP_QOS
-        )
-        params = [
-            Parameter("mode", value="lockstep"),
-            Parameter("seed", value=seed),
-            Parameter("hardcore", value=hardcore),
-        ]
-        params += [  # [low, high] as floats: exact, whatever the value
-            Parameter(PREFIX + name, value=[span.low, span.high])
-            for name, span in (conditions or Conditions()).spans.items()
-        ]
-        nodes.append(SimNode(context=context, namespace=namespace, parameter_overrides=params))
-        for node in nodes:
-            executor.add_node(node)
-        spin_until_done(executor, done, context)
-    finally:
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        context.try_shutdown()
-    return result
+    params = {  # [low, high] as floats: exact, whatever the value
+        PREFIX + name: [span.low, span.high]
+        for name, span in (conditions or Conditions()).spans.items()
+    }
+    with RosHarness() as ros:
+        policy = ros.add(policy_node, act, name="evaluated_policy", namespace=namespace)
+        sim = ros.add_sim(namespace, seed=seed, hardcore=hardcore, **params)
+        return ros.run_episodes(policy, episodes, sim, on_episode)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -7,6 +7,8 @@ from collections.abc import Callable
 from functools import partial
 from typing import ClassVar
 
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -15,6 +17,7 @@ from walker_ros.agents.errors import ModelError
 from walker_ros.models import default_model
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 from walker_ros.policies import Act, load_act
+from walker_ros.walker_env import DT
 
 
 class StampSync:
@@ -63,41 +66,113 @@ def subscribe_sensors(node: Node, sync: StampSync) -> None:
 
 
 class PolicyNode(Node):
-    """Rebuilds the observation with the shared contract and commands `act(obs)`."""
+    """Rebuilds the observation with the shared contract and commands `act(obs)`.
+
+    `act` may have a `reset()`: it is called before the first observation of every episode
+    (the sim's `episode` message says where one ended). `last_action` is the last command
+    sent, as an action in [-1, 1] (zeros before the first). Parameters: `control_period`
+    (s, default 0.02) and `latency_budget` (fraction of it, default 0.5): one warning when an
+    `act` call takes longer than their product.
+    """
 
     REANSWER_AFTER = 0.5  # s; a repeated stamp older than this is a resend we must answer
 
     def __init__(self, name: str, make_act: Callable[[Node], Act], **kwargs):
         super().__init__(name, **kwargs)
+        period = self.declare_parameter("control_period", DT).value
+        budget = self.declare_parameter("latency_budget", 0.5).value
+        if not (period > 0 and budget > 0):
+            raise StartupError("parameters control_period and latency_budget must be > 0")
+        self.latency_limit_s = period * budget
         self.act = make_act(self)
+        self.last_action = np.zeros(contract.ACT_DIM, dtype=np.float32)
         self.commands = self.create_publisher(
             Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS
         )
         self.sync = StampSync(self.on_observation)
         subscribe_sensors(self, self.sync)
+        self.reset_act = getattr(self.act, "reset", None)
+        self.reset_due, self.episode_end = True, -1
+        if self.reset_act is not None:
+            self.create_subscription(
+                DiagnosticArray, contract.EPISODE, self.on_episode, contract.STEP_QOS
+            )
         self.steps = 0
         self.inference_s = 0.0
+        self.slowest_s = 0.0
         self.last_stamp, self.last_answer_time = -1, 0.0
         self.create_timer(10.0, self.log_inference_time, clock=STEADY_CLOCK)
         self.get_logger().info(f"{name} ready")
+
+    def on_episode(self, msg: DiagnosticArray) -> None:
+        """The episode whose last observation is stamped `msg.header.stamp` is over."""
+        self.reset_due, self.episode_end = True, contract.stamp_ns(msg.header.stamp)
 
     def on_observation(self, t: int, frames: cdr.SensorFrames) -> None:
         now = time.monotonic()
         if t == self.last_stamp and now - self.last_answer_time < self.REANSWER_AFTER:
             return  # a lockstep resend that crossed our answer: answering twice steps twice
         self.last_stamp, self.last_answer_time = t, now
+        if self.reset_due and t != self.episode_end and self.reset_act is not None:
+            self.reset_due = False  # a later stamp (or an earlier one: a restarted sim)
+            self.reset_act()
         obs = cdr.to_observation(frames)
         start = time.perf_counter()
         action = self.act(obs)
-        self.inference_s += time.perf_counter() - start
+        elapsed = time.perf_counter() - start
+        self.inference_s += elapsed
         self.steps += 1
+        if elapsed > self.slowest_s:
+            self.on_slow_step(elapsed)
+        self.last_action = np.clip(action, -1.0, 1.0).astype(np.float32)
         self.commands.publish(cdr.float64_array(contract.action_to_effort(action)))
+
+    def on_slow_step(self, elapsed: float) -> None:
+        """Warn the first time a step's inference exceeds the latency budget."""
+        if self.slowest_s <= self.latency_limit_s < elapsed:
+            self.get_logger().warning(
+                f"step {self.steps}: inference took {1e3 * elapsed:.2f} ms, over the latency "
+                f"budget of {1e3 * self.latency_limit_s:.2f} ms (latency_budget x "
+                "control_period): on a realtime robot this policy answers late"
+            )
+        self.slowest_s = elapsed
 
     def log_inference_time(self) -> None:
         """Off the hot path: a logger call costs more than a whole physics step."""
         if self.steps:
             mean_ms = 1e3 * self.inference_s / self.steps
-            self.get_logger().info(f"{self.steps} steps, mean inference {mean_ms:.3f} ms")
+            self.get_logger().info(
+                f"{self.steps} steps, mean inference {mean_ms:.3f} ms, "
+                f"slowest {1e3 * self.slowest_s:.3f} ms"
+            )
+
+
+def policy_node(
+    act: Act | None = None,
+    *,
+    make_act: Callable[[PolicyNode], Act] | None = None,
+    name: str = "policy",
+    **kwargs,
+) -> PolicyNode:
+    """A policy node that answers every observation with `act(obs)` (see PolicyNode for
+    `reset()` and `last_action`). With parameters, pass `make_act(node)` instead: it declares
+    them on the node (`node.declare_parameter("gain", 1.0).value`) and returns the act.
+    `kwargs` go to rclpy's Node (`context`, `namespace`, `parameter_overrides`)."""
+    if (act is None) == (make_act is None):
+        raise TypeError("policy_node takes an act or a make_act, not both")
+    return PolicyNode(name, make_act or (lambda node: act), **kwargs)
+
+
+def run_policy(
+    act: Act | None = None,
+    *,
+    make_act: Callable[[PolicyNode], Act] | None = None,
+    name: str = "policy",
+    args: list[str] | None = None,
+) -> int:
+    """An executable's main: `policy_node(...)` spun until SIGINT/SIGTERM (exit code 0); a
+    `StartupError` raised by `make_act` (a bad parameter) is one `error:` line, exit 2."""
+    return run(lambda: policy_node(act, make_act=make_act, name=name), args)
 
 
 def policy_act(policy: str) -> Callable[[Node], Act]:
@@ -121,7 +196,7 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
 
 def _main(policy: str) -> Callable[[list[str] | None], int]:
     def main(args: list[str] | None = None) -> int:
-        return run(lambda: PolicyNode(f"{policy}_policy", policy_act(policy)), args)
+        return run_policy(make_act=policy_act(policy), name=f"{policy}_policy", args=args)
 
     return main
 

@@ -1,0 +1,1 @@
+"""A hand-written controller for walker_ros."""

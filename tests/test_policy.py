@@ -1,0 +1,75 @@
+"""The public policy API: `policy_node(act)` with `reset()` at episode starts, the last
+command, parameters declared on the node, and the one-time latency warning."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+
+from walker_ros import policy_node
+from walker_ros.evaluation import evaluate
+from walker_ros.nodes.policy import PolicyNode
+from walker_ros.nodes.spin import StartupError
+
+
+class Phased:
+    """Leans one way for 10 steps after each reset, then the other: its returns depend on
+    exactly where the resets fall. Falls within a few dozen steps."""
+
+    def __init__(self):
+        self.t = 0
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.t = 0
+        self.resets += 1
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        self.t += 1
+        sign = 1.0 if self.t <= 10 else -1.0
+        return np.clip(sign * np.array([obs[0], -obs[4], obs[1], obs[9]]) * 8.0, -1.0, 1.0)
+
+
+def test_reset_comes_at_each_episodes_first_observation(ros):
+    local = evaluate(Phased(), 4, seed=1)
+    act = Phased()
+    through_ros = ros.run_episodes(act, 4, ros.add_sim(seed=1), timeout=60)
+    assert through_ros.returns == local.returns
+    assert through_ros.steps == local.steps
+    assert act.resets in (4, 5)  # the fifth episode may have started when the fourth ended
+
+
+def test_parameters_are_declared_on_the_node_and_the_last_command_is_kept(ros):
+    def make_act(node: PolicyNode):
+        gain = node.declare_parameter("gain", 1.0).value
+        return lambda obs: np.full(4, gain * 2.0, dtype=np.float32)  # clipped to 1 when sent
+
+    overrides = [Parameter("gain", value=0.25)]
+    node = ros.add(policy_node, make_act=make_act, name="gained", parameter_overrides=overrides)
+    assert node.get_parameter("gain").value == 0.25
+    np.testing.assert_array_equal(node.last_action, np.zeros(4))
+    ros.run_episodes(node, 1, ros.add_sim(), timeout=60)
+    np.testing.assert_array_equal(node.last_action, np.full(4, 0.5, dtype=np.float32))
+
+
+def test_one_warning_when_a_step_is_over_the_latency_budget(ros, capfd):
+    def slow(obs: np.ndarray) -> np.ndarray:
+        time.sleep(0.003)  # a slow inference, not a wait in the test
+        return np.clip(np.array([obs[0], -obs[4], obs[1], obs[9]]) * 8.0, -1.0, 1.0)
+
+    overrides = [Parameter("control_period", value=0.004)]  # budget: 0.5 x 4 ms = 2 ms
+    node = ros.add(policy_node, slow, name="slow", parameter_overrides=overrides)
+    ros.run_episodes(node, 2, ros.add_sim(), timeout=60)
+    err = capfd.readouterr().err
+    assert err.count("over the latency budget of 2.00 ms") == 1
+    assert node.slowest_s > 0.002
+
+
+def test_bad_budget_and_ambiguous_calls_are_refused(ros):
+    with pytest.raises(StartupError, match="latency_budget"):
+        ros.add(policy_node, np.tanh, parameter_overrides=[Parameter("latency_budget", value=0.0)])
+    with pytest.raises(TypeError):
+        policy_node(np.tanh, make_act=lambda node: np.tanh)

@@ -1,0 +1,56 @@
+"""The walker_ros pytest plugin (a `pytest11` entry point: installing walker_ros is enough).
+
+Fixtures:
+
+- `ros`: a `walker_ros.harness.RosHarness`: a fresh context in a domain id of its own,
+  loopback discovery, an EventsExecutor; every node made with `ros.add` is destroyed at the
+  end. `ros.run_episodes(policy, n)` runs a policy node or an `act(obs)` function on a sim
+  and returns the `Evaluation` that `walker-ros evaluate` prints.
+- `walker_sim`: a lockstep `sim` node in `ros`; parameters from the test's
+  `@pytest.mark.walker_sim(seed=3, hardcore=False, ...)` marker.
+
+rclpy is imported when a fixture is first used, not when pytest starts.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
+
+import pytest
+
+if TYPE_CHECKING:
+    from walker_ros.harness import RosHarness
+    from walker_ros.nodes.sim import SimNode
+
+# Domains 10..99, moved along per test and per process so parallel runs do not meet.
+_domains = itertools.count(10 + (os.getpid() * 7) % 60)
+
+
+def next_domain_id() -> int:
+    """A ROS domain id for one test (10..99, cycling from a per-process start)."""
+    return 10 + (next(_domains) - 10) % 90
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "walker_sim(**parameters): the sim parameters of the walker_sim fixture"
+    )
+
+
+@pytest.fixture
+def ros() -> Iterator[RosHarness]:
+    """Nodes in one process, isolated from every other test and process."""
+    from walker_ros.harness import RosHarness
+
+    with RosHarness(domain_id=next_domain_id()) as harness:
+        yield harness
+
+
+@pytest.fixture
+def walker_sim(ros: RosHarness, request: pytest.FixtureRequest) -> SimNode:
+    """A lockstep sim (seed 0 unless the `walker_sim` marker sets parameters)."""
+    marker = request.node.get_closest_marker("walker_sim")
+    return ros.add_sim(**(marker.kwargs if marker else {}))
