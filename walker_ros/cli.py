@@ -13,6 +13,7 @@ from walker_ros.executables import EXECUTABLES
 TOOLS = {
     "demo": "walker_ros.demo",
     "evaluate": "walker_ros.evaluation",
+    "export": "walker_ros.export",
     "robustness": "walker_ros.robustness",
     "plot": "walker_ros.plot_cli",
     "bag": "walker_ros.bag_cli",

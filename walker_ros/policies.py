@@ -12,17 +12,24 @@ from walker_ros.agents.errors import ModelError
 from walker_ros.models import model_path
 
 Act = Callable[[np.ndarray], np.ndarray]
-POLICIES = ("td3", "qlearning", "mc", "random")
+POLICIES = ("td3", "qlearning", "mc", "random", "onnx")
 
 
 def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act:
     """The act function of `policy`; `model` is a file or a shipped name (models.model_path).
+    A `.onnx` file runs with onnxruntime whatever the policy (`onnx`: such a file, required).
 
     Raises walker_ros.agents.errors.ModelError for a missing, corrupt or mismatched file.
     """
     if policy == "random":
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, 4).astype(np.float32)
+    if policy == "onnx" or str(model or "").endswith(".onnx"):
+        from walker_ros.onnx_policy import load_onnx
+
+        if not model:
+            raise ModelError("the onnx policy needs a model file (--model / -p model:=F.onnx)")
+        return load_onnx(model)
     path = model_path(policy, model)
     if policy == "td3":
         import torch

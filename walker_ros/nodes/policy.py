@@ -182,7 +182,8 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
         seed = node.declare_parameter("seed", 0).value
         model = ""
         if policy != "random":
-            model = node.declare_parameter("model", str(default_model(policy))).value
+            default = "" if policy == "onnx" else str(default_model(policy))
+            model = node.declare_parameter("model", default).value
         try:
             act = load_act(policy, model, seed)
         except ModelError as err:

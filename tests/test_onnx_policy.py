@@ -1,0 +1,144 @@
+"""ONNX: the exported TD3 acts as the torch actor does, through ROS too; a Stable-Baselines3
+model exported as its documentation shows runs on the sim; a model that breaks the contract
+is one error line."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from walker_ros import cli
+from walker_ros.agents.errors import ModelError
+from walker_ros.agents.td3 import TD3, TD3Config, save_tensors
+from walker_ros.command_history import HistoryAct
+from walker_ros.evaluation import evaluate
+from walker_ros.models import default_model
+from walker_ros.onnx_policy import OnnxActor, load_onnx
+from walker_ros.policies import load_act
+from walker_ros.ros_env import RosWalkerEnv
+
+
+def torch_act(actor: nn.Module):
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+
+    return act
+
+
+def test_exported_td3_runs_through_ros_as_the_torch_actor_does(tmp_path, ros):
+    out = tmp_path / "td3.onnx"
+    assert cli.main(["export", "--policy", "td3", str(out)]) == 0
+    actor = OnnxActor(out)
+    assert (actor.input_name, actor.output_name, actor.input_dim) == ("obs", "action", 24)
+    seen = []
+    onnx_act = load_act("onnx", str(out))
+
+    def recording(obs: np.ndarray) -> np.ndarray:
+        seen.append(obs)
+        return onnx_act(obs)
+
+    through_ros = ros.run_episodes(recording, 2, ros.add_sim(seed=5), timeout=120)
+    torch_actor = TD3.load_policy(default_model("td3")).actor.eval()
+    with torch.no_grad():
+        expected = torch_actor(torch.as_tensor(np.array(seen))).numpy()
+    np.testing.assert_allclose(np.array([onnx_act(o) for o in seen]), expected, atol=1e-5)
+    # The same ONNX actor in the in-process env: the very same returns.
+    assert evaluate(onnx_act, 2, seed=5).returns == through_ros.returns
+    # The torch actor: actions equal to 1e-5 send a walk of 1,600 steps on a nearby path.
+    by_torch = evaluate(torch_act(torch_actor), 2, seed=5)
+    assert by_torch.outcomes == through_ros.outcomes == ["finished", "finished"]
+    assert through_ros.returns == pytest.approx(by_torch.returns, abs=2.0)
+
+
+def test_a_model_with_a_command_history_takes_the_longer_input(tmp_path):
+    agent = TD3(24 + 2 * 4, 4, TD3Config(hidden=(16, 16), buffer_size=1))
+    model = tmp_path / "history.pt"
+    save_tensors(agent.policy_state(), model)
+    out = tmp_path / "history.onnx"
+    assert cli.main(["export", "--policy", "td3", "--model", str(model), str(out)]) == 0
+    assert OnnxActor(out).input_dim == 32
+    onnx_act, numpy_act = load_act("td3", str(out)), load_act("td3", str(model))
+    assert isinstance(onnx_act, HistoryAct) and onnx_act.history.length == 2
+    rng = np.random.default_rng(0)
+    for obs in rng.normal(size=(20, 24)).astype(np.float32):
+        np.testing.assert_allclose(onnx_act(obs), numpy_act(obs), atol=1e-5)
+
+
+def export(module: nn.Module, inputs: int, path) -> None:
+    torch.onnx.export(module.eval(), (torch.zeros(1, inputs),), str(path), input_names=["x"])
+
+
+@pytest.mark.parametrize(
+    "module, inputs, message",
+    [
+        (nn.Linear(25, 4), 25, "input 'x': an input of 25 values is not 24 + k * 4"),
+        (nn.Linear(24, 3), 24, "must be float32 [batch, 4], gives tensor(float) of shape (3,)"),
+    ],
+)
+def test_a_mismatched_model_is_one_error_line(tmp_path, capsys, module, inputs, message):
+    path = tmp_path / "bad.onnx"
+    export(module, inputs, path)
+    with pytest.raises(ModelError, match=re.escape(message)):
+        load_onnx(path)
+    code = cli.main(["evaluate", "--policy", "onnx", "--model", str(path), "--episodes", "1"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith("error: ") and message in err and "\n" not in err
+
+
+@pytest.mark.parametrize("content", [None, b"not a protobuf"])
+def test_a_missing_or_unreadable_file_is_a_model_error(tmp_path, content):
+    path = tmp_path / "model.onnx"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(ModelError, match=re.escape(str(path))):
+        load_onnx(path)
+    with pytest.raises(ModelError, match="needs a model file"):
+        load_act("onnx", "")
+
+
+class OnnxablePolicy(nn.Module):
+    """Stable-Baselines3's documented wrapper for exporting an off-policy actor."""
+
+    def __init__(self, actor: nn.Module):
+        super().__init__()
+        self.actor = actor
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return self.actor(observation)
+
+
+def test_stable_baselines3_trained_on_ros_env_runs_on_the_sim(tmp_path, ros):
+    from stable_baselines3 import TD3 as SB3TD3
+
+    ros.add_sim("/train")
+    env = RosWalkerEnv("/train", context=ros.context, executor=ros.executor)
+    model = SB3TD3(
+        "MlpPolicy",
+        env,
+        learning_starts=100,
+        batch_size=32,
+        seed=0,
+        policy_kwargs={"net_arch": [32, 32]},
+        device="cpu",
+    )
+    model.learn(total_timesteps=300)
+    env.close()
+    # As SB3's "Exporting models" page shows: the actor in a module, a dummy input, opset 17.
+    path = tmp_path / "sb3_td3.onnx"
+    dummy_input = torch.randn(1, *model.observation_space.shape)
+    torch.onnx.export(
+        OnnxablePolicy(model.policy.actor), dummy_input, str(path), opset_version=17,
+        input_names=["input"],
+    )  # fmt: skip
+    act = load_act("onnx", str(path))
+    observations = np.random.default_rng(0).uniform(-1, 1, (16, 24)).astype(np.float32)
+    for obs in observations:
+        expected, _ = model.predict(obs, deterministic=True)
+        np.testing.assert_allclose(act(obs), expected, atol=1e-5)
+    result = ros.run_episodes(act, 1, ros.add_sim("/eval", seed=2), timeout=120)
+    assert result.returns == evaluate(act, 1, seed=2).returns
