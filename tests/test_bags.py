@@ -41,7 +41,7 @@ class Counting(Node):
         for name, cls in contract.TOPIC_TYPES.items():
             topic = self.resolve_topic_name(name)
             self.create_subscription(
-                cls, name, lambda m, t=topic: self.counts.update([t]), RecorderNode.known_qos()
+                cls, name, lambda m, t=topic: self.counts.update([t]), RecorderNode.known_qos(name)
             )
 
 
@@ -248,9 +248,10 @@ def test_sim_time_bags_log_each_message_at_the_sim_time_it_carries(ros, tmp_path
     sim, published = record_run(ros, out, episodes=1, storage=storage, use_sim_time=True)
     info = bags.info(out)
     assert info.log_time == bags.SIM_TIME
-    assert info.start_ns == bags.STEP_NS  # step 1, the reset observation: not 1 ns
+    # Step 1, or 0 for a robot_description (latched, no stamp) that came first: never 1 ns.
+    assert info.start_ns in (0, bags.STEP_NS)
     assert info.end_ns == sim.physics_steps * bags.STEP_NS
-    latest, counts = None, Counter()
+    latest, counts = 0, Counter()
     with AnyReader([out]) as reader:
         for connection, t, raw in reader.messages():
             counts[connection.topic] += 1

@@ -22,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from walker_ros import bags, contract
+from walker_ros import bags, contract, robot_model
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode, type_name
 from walker_ros.nodes.sim import SimNode
@@ -324,3 +324,35 @@ def test_an_existing_output_fails_the_executable_in_one_line(tmp_path):
     assert result.stderr.strip().splitlines() == [
         f"error: {tmp_path / 'taken'} exists already; bags are never overwritten"
     ]
+
+
+def test_tf_and_the_latched_robot_description_are_recorded_by_default(ros, tmp_path):
+    """/tf every step, and the URDF although the sim published it before the recorder
+    existed (transient local, as the sim offers it)."""
+    sim = ros.add(SimNode, parameter_overrides=[Parameter("mode", value="lockstep")])
+    ros.add(PolicyNode, "random_policy", policy_act("random"))
+    assert ros.spin_until(lambda: sim.physics_steps > 20)
+    out = tmp_path / "bag"
+    recorder = ros.add(RecorderNode, parameter_overrides=[Parameter("output", value=str(out))])
+    start = sim.physics_steps
+    assert ros.spin_until(lambda: sim.physics_steps > start + 200, timeout=30)
+    recorder.close()
+    with AnyReader([out]) as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        latched = by_topic["/robot_description"]
+        assert latched.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
+        (urdf,) = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([latched])]
+        assert urdf.data == robot_model.urdf()
+        messages = {}
+        for topic in ("/tf", "/joint_states"):
+            connection = by_topic[topic]
+            msgs = [
+                reader.deserialize(raw, connection.msgtype)
+                for _, _, raw in reader.messages([connection])
+            ]
+            messages[topic] = msgs
+    tf_stamps = [contract.stamp_ns(m.transforms[0].header.stamp) for m in messages["/tf"]]
+    joint_stamps = {contract.stamp_ns(m.header.stamp) for m in messages["/joint_states"]}
+    assert len(tf_stamps) > 150 and set(tf_stamps[-100:]) <= joint_stamps
+    frames = {t.child_frame_id for t in messages["/tf"][-1].transforms}
+    assert {contract.HULL_FRAME, *contract.FOOT_FRAMES} <= frames

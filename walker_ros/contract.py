@@ -19,7 +19,8 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from walker_ros.walker_env import DT, RobotState, specific_force
@@ -125,6 +126,8 @@ TOPIC_TYPES = {
     MARKERS: MarkerArray,
     CAMERA: Image,
     TRAINER_PROGRESS: DiagnosticArray,
+    TF: TFMessage,
+    ROBOT_DESCRIPTION: String,
 }
 
 

@@ -118,7 +118,7 @@ class RecorderNode(Node):
 
         for name in self.topics:
             if name in self.known:
-                self.subscribe(name, self.known[name], self.known_qos())
+                self.subscribe(name, self.known[name], self.known_qos(name))
         self.discovery = self.create_timer(DISCOVERY_PERIOD, self.discover, clock=STEADY_CLOCK)
         self.create_timer(FLUSH_PERIOD, self.writer.flush, clock=STEADY_CLOCK)
         self.discover()
@@ -135,8 +135,12 @@ class RecorderNode(Node):
             raise StartupError(f"parameter topics: bad topic name {topic!r}: {message}") from None
 
     @staticmethod
-    def known_qos() -> QoSProfile:
-        # The contract's publishers are reliable: a reliable reader loses nothing.
+    def known_qos(name: str) -> QoSProfile:
+        """The contract's publishers are reliable: a reliable reader loses nothing. The
+        latched robot_description is read transient local, so a URDF published before the
+        recorder started is in the bag too."""
+        if name.rsplit("/", 1)[-1] == contract.ROBOT_DESCRIPTION:
+            return contract.DESCRIPTION_QOS
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=DEPTH,
