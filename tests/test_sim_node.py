@@ -293,7 +293,7 @@ def test_bad_mode_is_a_startup_error(ros):
 def test_start_up_parameters_refuse_changes(ros):
     sim = ros.add(SimNode, parameter_overrides=lockstep())
     (result,) = sim.set_parameters([Parameter("mode", value="realtime")])
-    assert not result.successful and "start-up only" in result.reason
+    assert not result.successful and "read-only" in result.reason
     assert sim.get_parameter("mode").value == "lockstep"
     (result,) = sim.set_parameters([Parameter("auto_reset", value=False)])
     assert result.successful

@@ -208,7 +208,7 @@ def test_sim_publishes_markers_and_camera_when_asked(ros):
 
 def test_visuals_are_off_by_default(ros):
     sim = ros.add(SimNode, parameter_overrides=lockstep())
-    assert not sim.visuals and sim.sim.env.render_mode is None
+    assert not sim.visuals and not hasattr(sim.sim.env.unwrapped, "surf")  # never rendered
     assert sim.count_publishers(contract.MARKERS) == 0
     assert sim.count_publishers(contract.CAMERA) == 0
 

@@ -15,6 +15,7 @@ from std_msgs.msg import Float64MultiArray
 from walker_ros import cdr, contract
 from walker_ros.agents.errors import ModelError
 from walker_ros.models import default_model
+from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 from walker_ros.policies import Act, load_act
 from walker_ros.walker_env import DT
@@ -79,10 +80,10 @@ class PolicyNode(Node):
 
     def __init__(self, name: str, make_act: Callable[[Node], Act], **kwargs):
         super().__init__(name, **kwargs)
-        period = self.declare_parameter("control_period", DT).value
-        budget = self.declare_parameter("latency_budget", 0.5).value
-        if not (period > 0 and budget > 0):
-            raise StartupError("parameters control_period and latency_budget must be > 0")
+        period_doc = "seconds between commands on the robot (the latency budget's base)"
+        period = declare(self, "control_period", DT, period_doc, minimum=0.001)
+        budget_doc = "fraction of control_period an act() call may take before one warning"
+        budget = declare(self, "latency_budget", 0.5, budget_doc, minimum=0.001)
         self.latency_limit_s = period * budget
         self.act = make_act(self)
         self.last_action = np.zeros(contract.ACT_DIM, dtype=np.float32)
@@ -179,11 +180,11 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
     """Node factory hook: parameters `model` (default: the shipped model) and `seed`."""
 
     def make_act(node: Node) -> Act:
-        seed = node.declare_parameter("seed", 0).value
+        seed = declare(node, "seed", 0, "seeds the policy's randomness", minimum=0)
         model = ""
         if policy != "random":
             default = "" if policy == "onnx" else str(default_model(policy))
-            model = node.declare_parameter("model", default).value
+            model = declare(node, "model", default, "model file (default: the shipped one)")
         try:
             act = load_act(policy, model, seed)
         except ModelError as err:

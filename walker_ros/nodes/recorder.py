@@ -8,7 +8,6 @@ import importlib
 import time
 from pathlib import Path
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
@@ -21,6 +20,7 @@ from rosbags.interfaces import (
 )
 
 from walker_ros import bags, cdr, contract
+from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 
 DEFAULT_TOPICS = list(contract.TOPIC_TYPES)
@@ -81,20 +81,26 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
-        output = self.declare_parameter("output", "").value or default_output()
-        storage = self.declare_parameter("storage", "mcap").value
-        compression = self.declare_parameter("compression", "none").value
-        topics = self.declare_parameter("topics", DEFAULT_TOPICS).value
-        split_duration = self.declare_parameter(
-            "split_duration", 0.0, ParameterDescriptor(dynamic_typing=True)
-        ).value
-        split_size = self.declare_parameter("split_size", 0).value
+        output_doc = "bag folder (default walker_ros_YYYYmmdd_HHMMSS); never overwritten"
+        output = declare(self, "output", "", output_doc) or default_output()
+        storage = declare(self, "storage", "mcap", "bag storage", choices=tuple(bags.STORAGES))
+        compression = declare(
+            self,
+            "compression",
+            "none",
+            "zstd: MCAP chunks, or each sqlite3 message",
+            choices=bags.COMPRESSIONS,
+        )
+        topics_doc = "topics to record; the contract's are subscribed at start-up"
+        topics = declare(self, "topics", DEFAULT_TOPICS, topics_doc)
+        split_duration = declare(
+            self, "split_duration", 0.0, "seconds per bag, then OUTPUT_1, ...; 0: off", minimum=0.0
+        )
+        split_size = declare(
+            self, "split_size", 0, "bytes per bag, then OUTPUT_1, ...; 0: off", minimum=0
+        )
         if not topics:
             raise StartupError("parameter topics is empty: nothing to record")
-        if isinstance(split_duration, bool) or not isinstance(split_duration, int | float):
-            raise StartupError("parameter split_duration must be a number of seconds")
-        if split_duration < 0 or split_size < 0:
-            raise StartupError("parameters split_duration and split_size must be >= 0")
 
         self.topics = {self.resolve(t): t for t in topics}  # resolved -> as given
         self.known = {self.resolve_topic_name(t): c for t, c in contract.TOPIC_TYPES.items()}

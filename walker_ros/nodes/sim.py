@@ -7,9 +7,9 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -19,23 +19,12 @@ from visualization_msgs.msg import MarkerArray
 
 from walker_ros import cdr, contract, robot_model, visualization
 from walker_ros.nodes.conditions import declare_conditions
-from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
+from walker_ros.nodes.parameters import declare
+from walker_ros.nodes.spin import STEADY_CLOCK, run
 from walker_ros.perturbations import PerturbedWalker
 from walker_ros.walker_env import DT, Step
 
 MODES = ("realtime", "lockstep")
-# Read once when the node starts (seed, hardcore and auto_reset apply at run time).
-STARTUP_PARAMETERS = (
-    "mode",
-    "real_time_factor",
-    "command_timeout",
-    "resend_period",
-    "publish_clock",
-    "markers_every",
-    "camera_every",
-    "publish_joint_tf",
-    "wait_for_command",
-)
 
 
 class SimNode(Node):
@@ -44,29 +33,79 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
-        self.mode = self.declare_parameter("mode", "realtime").value
-        self.real_time_factor = self.declare_parameter("real_time_factor", 1.0).value
-        self.declare_parameter("seed", 0)
-        self.declare_parameter("hardcore", False)
-        self.declare_parameter("auto_reset", True)
-        self.command_timeout = self.declare_parameter("command_timeout", 0.5).value
-        self.resend_period = self.declare_parameter("resend_period", 1.0).value
-        self.publish_clock = self.declare_parameter("publish_clock", True).value
-        self.markers_every = self.declare_parameter("markers_every", 0).value
-        self.camera_every = self.declare_parameter("camera_every", 0).value
+        # Read-only unless a change at run time takes effect (see on_parameters_set).
+        self.mode = declare(
+            self,
+            "mode",
+            "realtime",
+            "realtime: 50 Hz x real_time_factor, holding the last command; "
+            "lockstep: one physics step per command",
+            choices=MODES,
+        )
+        self.real_time_factor = declare(
+            self,
+            "real_time_factor",
+            1.0,
+            "realtime: the speed-up over 50 Hz",
+            read_only=False,
+            minimum=0.01,
+            maximum=1000.0,
+        )
+        seed_doc = "the next reset after setting it (even to the same value) reseeds a fresh env"
+        declare(self, "seed", 0, seed_doc, read_only=False, minimum=0)
+        declare(
+            self, "hardcore", False, "BipedalWalkerHardcore-v3 from the next reset", read_only=False
+        )
+        auto_doc = "start the next episode when one ends (else wait for the reset service)"
+        declare(self, "auto_reset", True, auto_doc, read_only=False)
+        self.command_timeout = declare(
+            self,
+            "command_timeout",
+            0.5,
+            "realtime: seconds without a command before the motors get zero effort",
+            read_only=False,
+            minimum=0.001,
+        )
+        self.resend_period = declare(
+            self,
+            "resend_period",
+            1.0,
+            "seconds without a publish before the last observation is sent again",
+            minimum=0.001,
+        )
+        clock_doc = "publish /clock (an absolute name: one sim per domain should)"
+        self.publish_clock = declare(self, "publish_clock", True, clock_doc)
+        self.markers_every = declare(
+            self,
+            "markers_every",
+            0,
+            "publish the scene on markers every N physics steps; 0: off",
+            read_only=False,
+            minimum=0,
+        )
+        self.camera_every = declare(
+            self,
+            "camera_every",
+            0,
+            "publish the env's rendering on camera/image_raw every N physics steps; 0: off",
+            read_only=False,
+            minimum=0,
+        )
         # false: /tf has odom -> base_link, lidar_link and camera only, and a
         # robot_state_publisher computes the legs from robot_description and joint_states.
-        self.publish_joint_tf = self.declare_parameter("publish_joint_tf", True).value
-        self.wait_for_command = self.declare_parameter("wait_for_command", True).value
+        self.publish_joint_tf = declare(
+            self,
+            "publish_joint_tf",
+            True,
+            "/tf holds the legs too; false: leave them to a robot_state_publisher",
+        )
+        self.wait_for_command = declare(
+            self,
+            "wait_for_command",
+            True,
+            "realtime: hold still until the first command arrives",
+        )
         self.conditions = declare_conditions(self)
-        if self.mode not in MODES:
-            raise StartupError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
-        for name in ("real_time_factor", "command_timeout", "resend_period"):
-            if not self.get_parameter(name).value > 0:
-                raise StartupError(f"parameter {name} must be > 0")
-        for name in ("markers_every", "camera_every"):
-            if self.get_parameter(name).value < 0:
-                raise StartupError(f"parameter {name} must be >= 0 (0: off)")
 
         qos = contract.STEP_QOS
         self.joint_pub = self.create_publisher(JointState, contract.JOINT_STATES, qos)
@@ -78,7 +117,6 @@ class SimNode(Node):
         self.episode_pub = self.create_publisher(DiagnosticArray, contract.EPISODE, qos)
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.tf_pub = self.create_publisher(TFMessage, contract.TF, qos)
-        self.tf_encoder = cdr.TfEncoder(self.publish_joint_tf, camera=bool(self.camera_every))
         self.description_pub = self.create_publisher(
             String, contract.ROBOT_DESCRIPTION, contract.DESCRIPTION_QOS
         )
@@ -88,17 +126,9 @@ class SimNode(Node):
             Float64MultiArray, contract.COMMANDS, self.on_command, contract.COMMAND_QOS, raw=True
         )
         self.create_service(Trigger, contract.RESET, self.on_reset)
-        # Visuals, off by default: with both off the hot path pays one integer check.
-        self.visuals = self.markers_every or self.camera_every
-        self.render_mode = "rgb_array" if self.camera_every else None
-        if self.markers_every:
-            self.marker_pub = self.create_publisher(
-                MarkerArray, contract.MARKERS, contract.VISUAL_QOS
-            )
-            self.marker_lifetime = visualization.lifetime_for(self.markers_every)
-            self.terrain_due = 0
-        if self.camera_every:
-            self.image_pub = self.create_publisher(Image, contract.CAMERA, contract.VISUAL_QOS)
+        self.marker_pub: Publisher | None = None
+        self.image_pub: Publisher | None = None
+        self.setup_visuals()
 
         self.rejected_commands = 0
         self.clipped_commands = 0
@@ -108,13 +138,15 @@ class SimNode(Node):
         self.seed: int | None = None
         self.episode_index = -1
         self.reseed_requested = False
-        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
         self.reset_episode()
 
         self.last_command_time = -np.inf
         # Steady clock: with use_sim_time the sim must not pace itself by its own /clock.
         if self.mode == "realtime":
-            self.create_timer(DT / self.real_time_factor, self.on_tick, clock=STEADY_CLOCK)
+            self.tick_timer = self.create_timer(
+                DT / self.real_time_factor, self.on_tick, clock=STEADY_CLOCK
+            )
         else:
             self.create_timer(self.resend_period, self.on_resend_check, clock=STEADY_CLOCK)
         self.get_logger().info(f"sim ready: mode={self.mode}, seed={self.seed}")
@@ -141,7 +173,8 @@ class SimNode(Node):
         if reseed:
             if self.sim is not None:
                 self.sim.close()
-            self.sim = PerturbedWalker(self.conditions, hardcore, render_mode=self.render_mode)
+            # Rendering costs nothing until render() is called: camera_every may go on later.
+            self.sim = PerturbedWalker(self.conditions, hardcore, render_mode="rgb_array")
         self.reseed_requested = False
         self.seed = seed
         step = self.sim.reset(seed=seed if reseed else None)
@@ -201,6 +234,21 @@ class SimNode(Node):
         self.last_publish_time = time.monotonic()
         if self.visuals:
             self.publish_visuals(new_episode=not with_reward)
+
+    def setup_visuals(self) -> None:
+        """Publishers and TF frames for `markers_every` / `camera_every`, at start-up and after
+        a change. Visuals are off by default: with both off the hot path pays one check."""
+        self.visuals = bool(self.markers_every or self.camera_every)
+        if self.markers_every:
+            if self.marker_pub is None:
+                self.marker_pub = self.create_publisher(
+                    MarkerArray, contract.MARKERS, contract.VISUAL_QOS
+                )
+            self.marker_lifetime = visualization.lifetime_for(self.markers_every)
+            self.terrain_due = 0
+        if self.camera_every and self.image_pub is None:
+            self.image_pub = self.create_publisher(Image, contract.CAMERA, contract.VISUAL_QOS)
+        self.tf_encoder = cdr.TfEncoder(self.publish_joint_tf, camera=bool(self.camera_every))
 
     def publish_visuals(self, new_episode: bool) -> None:
         """Markers every `markers_every` steps and at each reset (the terrain then, and every
@@ -279,18 +327,22 @@ class SimNode(Node):
             self.publish_sensors()
             self.last_publish_time = time.monotonic()
 
-    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Setting `seed`, even to its current value, reseeds at the next reset (as
-        Gymnasium's reset(seed=...) does). Start-up parameters refuse a change rather than
-        accept one that would do nothing."""
-        fixed = [p.name for p in params if p.name in STARTUP_PARAMETERS]
-        if fixed:
-            return SetParametersResult(
-                successful=False, reason=f"{', '.join(fixed)}: set at start-up only"
-            )
-        if any(p.name == "seed" for p in params):
+    def on_parameters_set(self, params: list[Parameter]) -> None:
+        """A change at run time takes effect (rclpy has checked its type, range and that it
+        is not read-only). Setting `seed`, even to its current value, reseeds at the next
+        reset (as Gymnasium's reset(seed=...) does)."""
+        names = {p.name for p in params}
+        if "seed" in names:
             self.reseed_requested = True
-        return SetParametersResult(successful=True)
+        self.command_timeout = self.get_parameter("command_timeout").value
+        if "real_time_factor" in names:
+            self.real_time_factor = self.get_parameter("real_time_factor").value
+            if self.mode == "realtime":
+                self.tick_timer.timer_period_ns = round(DT / self.real_time_factor * 1e9)
+        if names & {"markers_every", "camera_every"}:
+            self.markers_every = self.get_parameter("markers_every").value
+            self.camera_every = self.get_parameter("camera_every").value
+            self.setup_visuals()
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response):
         self.reset_episode()

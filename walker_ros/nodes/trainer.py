@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -13,6 +14,7 @@ from walker_ros import contract
 from walker_ros.agents.errors import ModelError
 from walker_ros.command_history import HistoryObservation
 from walker_ros.nodes.conditions import declare_conditions
+from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
 from walker_ros.perturbations import PerturbedEnv
 from walker_ros.walker_env import FALL_REWARD, make_env
@@ -28,47 +30,55 @@ class TrainerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("trainer", **kwargs)
-        declare = self.declare_parameter
-        self.algorithm = declare("algorithm", "td3").value
-        self.source = declare("source", "local").value
-        self.namespaces = list(declare("namespaces", [""]).value)
-        self.total_steps = declare("total_steps", 500_000).value
-        self.episodes = declare("episodes", 1000).value
-        self.seed = declare("seed", 0).value
-        self.output = declare("output", "").value or f"runs/{self.algorithm}"
-        self.checkpoint_interval = declare("checkpoint_interval", 20_000).value
-        self.eval_interval = declare("eval_interval", 20_000).value
-        self.eval_episodes = declare("eval_episodes", 10).value
-        self.hardcore = declare("hardcore", False).value
-        self.fall_reward = declare("fall_reward", -10.0).value
-        self.batch_size = declare("batch_size", 100).value
-        self.learning_starts = declare("learning_starts", 10_000).value
-        self.dataset = declare("dataset", "").value
-        self.offline_updates = declare("offline_updates", 0).value
-        self.command_history = declare("command_history", 0).value
-        self.warm_start = declare("warm_start", "").value
-        self.actor_warmup = declare("actor_warmup", 0).value
-        self.actor_lr = declare("actor_lr", 1e-3).value
-        self.curriculum_steps = declare("curriculum_steps", 0).value
+        declare_ = partial(declare, self)  # all read-only: a training run is one job
+        self.algorithm = declare_("algorithm", "td3", "the learner", choices=ALGORITHMS)
+        self.source = declare_(
+            "source", "local", "local: an env in this process; ros: sim nodes", choices=SOURCES
+        )
+        self.namespaces = declare_("namespaces", [""], "source ros: the sims' namespaces")
+        self.total_steps = declare_("total_steps", 500_000, "td3: env steps", minimum=0)
+        self.episodes = declare_("episodes", 1000, "qlearning, mc: episodes", minimum=1)
+        self.seed = declare_("seed", 0, "seeds the learner and the env", minimum=0)
+        output_doc = "run folder: logs, checkpoints, model (default runs/ALGORITHM)"
+        self.output = declare_("output", "", output_doc) or f"runs/{self.algorithm}"
+        self.checkpoint_interval = declare_(
+            "checkpoint_interval", 20_000, "td3: env steps between checkpoints", minimum=1
+        )
+        self.eval_interval = declare_(
+            "eval_interval", 20_000, "td3: env steps between evaluations; 0: none", minimum=0
+        )
+        self.eval_episodes = declare_(
+            "eval_episodes", 10, "td3: episodes per evaluation", minimum=1
+        )
+        self.hardcore = declare_("hardcore", False, "BipedalWalkerHardcore-v3")
+        self.fall_reward = declare_(
+            "fall_reward", -10.0, "training-only reward for a fall (-100: the env's own)"
+        )
+        self.batch_size = declare_("batch_size", 100, "td3: minibatch size", minimum=1)
+        self.learning_starts = declare_(
+            "learning_starts", 10_000, "td3: env steps before the first update", minimum=0
+        )
+        self.dataset = declare_(
+            "dataset", "", "td3: an npz from `walker-ros bag export`, put in the buffer first"
+        )
+        self.offline_updates = declare_(
+            "offline_updates", 0, "td3: gradient steps on the dataset first", minimum=0
+        )
+        self.command_history = declare_(
+            "command_history", 0, "the last N commands appended to the observation", minimum=0
+        )
+        self.warm_start = declare_("warm_start", "", "td3: start from this model's actor")
+        self.actor_warmup = declare_(
+            "actor_warmup", 0, "td3 warm start: steps before the actor trains", minimum=0
+        )
+        self.actor_lr = declare_(
+            "actor_lr", 1e-3, "td3: the actor's learning rate", minimum=0.0, maximum=1.0
+        )
+        self.curriculum_steps = declare_(
+            "curriculum_steps", 0, "env steps over which perturb.* widen from nominal", minimum=0
+        )
         # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
         self.conditions = declare_conditions(self)
-        if self.algorithm not in ALGORITHMS:
-            raise StartupError(f"parameter algorithm must be one of {ALGORITHMS}")
-        if self.source not in SOURCES:
-            raise StartupError(f"parameter source must be one of {SOURCES}")
-        for name in ("episodes", "checkpoint_interval", "batch_size"):
-            if not self.get_parameter(name).value > 0:
-                raise StartupError(f"parameter {name} must be > 0")
-        nonnegative = (
-            "total_steps",
-            "offline_updates",
-            "command_history",
-            "actor_warmup",
-            "curriculum_steps",
-        )
-        for name in nonnegative:
-            if self.get_parameter(name).value < 0:
-                raise StartupError(f"parameter {name} must be >= 0")
         self.progress = self.create_publisher(
             DiagnosticArray, contract.TRAINER_PROGRESS, contract.STEP_QOS
         )
