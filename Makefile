@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 TF2_MSGS := $(VENV)/.tf2_msgs
 TF2_MSGS_SRC := $(wildcard interfaces/tf2_msgs/*.* interfaces/tf2_msgs/msg/*)
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean test-under-load stress-stops
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py $(TF2_MSGS_SRC)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,23 @@ test: $(STAMP) lint
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# The suite N times in a row beside two busy processes (TESTS: which tests; default all).
+N ?= 5
+TESTS ?=
+test-under-load: $(STAMP)
+	$(BIN)/python -c 'while True: pass' & one=$$!; \
+	$(BIN)/python -c 'while True: pass' & two=$$!; \
+	trap 'kill $$one $$two' EXIT; \
+	for run in $$(seq $(N)); do \
+		echo "test-under-load: run $$run of $(N)"; \
+		$(BIN)/python -m pytest -q $(TESTS) || exit 1; \
+	done
+
+# Every executable started and stopped 100 times, the signal at a random moment (a few minutes
+# each); prints each one's exit times. `make test` runs 10 stops each.
+stress-stops: $(STAMP)
+	WALKER_ROS_STOPS=100 $(BIN)/python -m pytest -q -s tests/test_signals.py -k stops_within
 
 bench: $(STAMP)
 	$(BIN)/python bench/lockstep.py

@@ -27,7 +27,7 @@ setup(
     description="Gymnasium's BipedalWalker as a simulated ROS 2 robot.",
     license="MIT",
     entry_points={
-        "console_scripts": [f"{exe} = {target}" for exe, target in EXECUTABLES.items()]
+        "console_scripts": [f"{exe} = walker_ros.nodes.entry:{exe}" for exe in EXECUTABLES]
         + ["walker-ros = walker_ros.cli:main"],
         "pytest11": ["walker_ros = walker_ros.testing"],
     },

@@ -8,6 +8,7 @@ import sys
 
 from walker_ros.agents.errors import ModelError
 from walker_ros.executables import EXECUTABLES
+from walker_ros.nodes import entry
 
 # Tool verbs: module with add_arguments(parser) and main(args) -> exit code.
 TOOLS = {
@@ -21,16 +22,11 @@ TOOLS = {
 }
 
 
-def _load(target: str):
-    module, function = target.split(":")
-    return getattr(importlib.import_module(module), function)
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in EXECUTABLES:
         # Node executables parse their own (ROS) arguments, exactly as under `ros2 run`.
-        return _load(EXECUTABLES[argv[0]])([f"walker-ros {argv[0]}", *argv[1:]])
+        return entry.start(argv[0], [f"walker-ros {argv[0]}", *argv[1:]])
     parser = argparse.ArgumentParser(
         prog="walker-ros", description="BipedalWalker as a ROS 2 robot: nodes and tools."
     )

@@ -3,20 +3,25 @@
 from __future__ import annotations
 
 import os
-import signal
 import sys
+import time
 from collections.abc import Callable
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from walker_ros.nodes import stopping
+
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
+STOP_POLL_PERIOD = 0.05  # s: how often a spinning executable looks for a stop request
+HAND_OVER_TIMEOUT = 0.5  # s a stop waits for the subscribers to acknowledge the last messages
 
 
 class StartupError(Exception):
@@ -46,6 +51,17 @@ def spin_for(executor: Executor, node: Node, seconds: float) -> None:
     node.destroy_timer(timer)
 
 
+def hand_over_last_messages(node: Node, seconds: float) -> None:
+    """Wait, `seconds` at most, until every reliable subscriber acknowledged what `node`
+    published. A reader that fell behind (a starved recorder) gets lost samples again only
+    when the writer repairs them; a writer destroyed first loses them for good."""
+    deadline = time.monotonic() + seconds
+    for pub in node.publishers:
+        left = deadline - time.monotonic()
+        if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=round(left * 1e9))):
+            return
+
+
 def run(
     make_node: Callable[[], Node],
     args: list[str] | None = None,
@@ -56,35 +72,39 @@ def run(
     `work(node, stopped)` replaces spinning for a node with a job of its own (the trainer):
     it runs until done or until `stopped()` turns true.
 
-    Signals only complete a future that the executor checks between callbacks, so a callback
-    is never cut off halfway (rclpy's own handler would invalidate the context under a
-    publish). EventsExecutor.spin() ignores timers and signals in these wheels.
+    Signals (`stopping`) abort the start-up at once and later only set a flag, which a steady
+    timer turns into the future the executor waits on: a callback is never cut off halfway
+    (rclpy's own handler would invalidate the context under a publish).
+    EventsExecutor.spin() ignores timers and signals in these wheels.
     """
+    stopping.install()
     keep_discovery_local()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = Future()
-
-    def on_signal(signum: int, frame) -> None:
-        if not stop.done():
-            stop.set_result(signum)
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
     node = None
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = make_node()
         if work is not None:
-            work(node, stop.done)
+            work(node, stopping.requested)
             return 0
+        done = Future()
+
+        def poll_stop() -> None:
+            if stopping.requested() and not done.done():
+                done.set_result(True)
+
+        node.create_timer(STOP_POLL_PERIOD, poll_stop, clock=STEADY_CLOCK)
+        poll_stop()  # from here on a signal only asks
         executor = EventsExecutor()
         executor.add_node(node)
-        spin_until_done(executor, stop)
+        spin_until_done(executor, done)
+        hand_over_last_messages(node, HAND_OVER_TIMEOUT)
     except StartupError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        stopping.requested()  # no more KeyboardInterrupts: the clean-up runs to its end
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

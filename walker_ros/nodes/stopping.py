@@ -1,0 +1,68 @@
+"""SIGINT/SIGTERM for every executable: installed before the heavy imports (stdlib only here).
+
+Until the process polls `requested()` (the executor's stop timer, the trainer's loop), the first
+signal raises KeyboardInterrupt, so a stop during imports, `rclpy.init` or a model load never
+waits for them to finish; it is raised again every RETRY_PERIOD (SIGALRM), since a library may
+swallow it. Once polled, a signal only sets a flag, which never takes a lock: a handler that
+completed an rclpy Future could deadlock on the Future's lock held by the code it interrupted
+(the executor adds a done callback to that Future on every spin). A second signal ends the
+process at once, by that signal. SIGUSR1 dumps every thread's stack (faulthandler), and so does
+a stop still running STOP_DEADLINE after the signal, so a slow stop shows where it is.
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import os
+import signal
+
+STOP_DEADLINE = 2.0  # s from the first signal to the exit
+RETRY_PERIOD = 0.2  # s between KeyboardInterrupts while the start-up goes on
+
+
+class _State:
+    installed = False
+    polled = False
+    signum: int | None = None
+    interrupted = False
+
+
+def install() -> None:
+    """Take over SIGINT, SIGTERM and SIGALRM (again: a no-op); SIGUSR1 dumps the stacks."""
+    if _State.installed:
+        return
+    _State.installed = True
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
+    signal.signal(signal.SIGALRM, _on_alarm)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
+def requested() -> bool:
+    """Whether a stop was asked for; from the first call on, signals no longer raise."""
+    if not _State.polled:
+        _State.polled = True
+        signal.setitimer(signal.ITIMER_REAL, 0)  # an alarm left at the exit would kill it
+    return _State.signum is not None
+
+
+def interrupted() -> bool:
+    """Whether a signal cut the start-up short (an error since then may be its doing)."""
+    return _State.interrupted
+
+
+def _on_signal(signum: int, frame) -> None:
+    if _State.signum is not None:  # the second: ended by it, as without a handler
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+    _State.signum = signum
+    faulthandler.dump_traceback_later(STOP_DEADLINE, exit=False)
+    if not _State.polled:
+        _State.interrupted = True
+        signal.setitimer(signal.ITIMER_REAL, RETRY_PERIOD, RETRY_PERIOD)
+        raise KeyboardInterrupt
+
+
+def _on_alarm(signum: int, frame) -> None:
+    if not _State.polled:
+        raise KeyboardInterrupt
