@@ -4,11 +4,25 @@ ros2 launch walker_ros walk.launch.py policy:=td3 record:=true bag:=run1 rviz:=t
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
+
+
+def sim_and_policy(context):
+    """With record:=true both wait for the recorder to subscribe (`wait_for_subscribers`): the
+    sim's first observation and the policy's first command, so the bag holds every step and
+    every command from the first on, however long discovery takes."""
+    parameters = [LaunchConfiguration("params_file")]
+    if IfCondition(LaunchConfiguration("record")).evaluate(context):
+        parameters.append({"wait_for_subscribers": ["recorder"]})
+    policy = [LaunchConfiguration("policy"), "_policy"]
+    return [
+        Node(package="walker_ros", executable="sim", parameters=parameters),
+        Node(package="walker_ros", executable=policy, parameters=parameters),
+    ]
 
 
 def generate_launch_description():
@@ -36,12 +50,7 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "rviz", default_value="false", description="open RViz with rviz/walker.rviz"
             ),
-            Node(package="walker_ros", executable="sim", parameters=[params_file]),
-            Node(
-                package="walker_ros",
-                executable=[LaunchConfiguration("policy"), "_policy"],
-                parameters=[params_file],
-            ),
+            OpaqueFunction(function=sim_and_policy),
             Node(
                 package="walker_ros",
                 executable="recorder",

@@ -9,12 +9,15 @@ from typing import ClassVar
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.agents.errors import ModelError
 from walker_ros.models import default_model
+from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 from walker_ros.policies import Act, load_act
@@ -90,6 +93,22 @@ class PolicyNode(Node):
         self.commands = self.create_publisher(
             Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS
         )
+        audience = self.declare_parameter(
+            "wait_for_subscribers",
+            Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(
+                description="nodes (a recorder) that must subscribe to the commands before "
+                "the first one is sent (the observation waits)",
+                read_only=True,
+            ),
+        ).value
+        self.audience = Audience(self, audience or [], [self.commands])
+        self.waiting = bool(self.audience.names)
+        self.held: tuple[int, cdr.SensorFrames] | None = None
+        if self.waiting:
+            self.audience_timer = self.create_timer(
+                AUDIENCE_PERIOD, self.on_audience_check, clock=STEADY_CLOCK
+            )
         self.sync = StampSync(self.on_observation)
         subscribe_sensors(self, self.sync)
         self.reset_act = getattr(self.act, "reset", None)
@@ -109,7 +128,19 @@ class PolicyNode(Node):
         """The episode whose last observation is stamped `msg.header.stamp` is over."""
         self.reset_due, self.episode_end = True, contract.stamp_ns(msg.header.stamp)
 
+    def on_audience_check(self) -> None:
+        """wait_for_subscribers: the latest observation held is answered once they match."""
+        if not self.audience.ready():
+            return
+        self.audience_timer.cancel()
+        self.waiting = False
+        if self.held is not None:
+            self.on_observation(*self.held)
+
     def on_observation(self, t: int, frames: cdr.SensorFrames) -> None:
+        if self.waiting:
+            self.held = (t, frames)
+            return
         now = time.monotonic()
         if t == self.last_stamp and now - self.last_answer_time < self.REANSWER_AFTER:
             return  # a lockstep resend that crossed our answer: answering twice steps twice

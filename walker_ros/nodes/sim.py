@@ -7,6 +7,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -18,6 +19,7 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from walker_ros import cdr, contract, robot_model, visualization
+from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import STEADY_CLOCK, run
@@ -105,6 +107,15 @@ class SimNode(Node):
             True,
             "realtime: hold still until the first command arrives",
         )
+        audience = self.declare_parameter(
+            "wait_for_subscribers",
+            Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(
+                description="nodes (a recorder) that must subscribe to every per-step topic "
+                "before the first observation is published",
+                read_only=True,
+            ),
+        ).value
         self.conditions = declare_conditions(self)
 
         qos = contract.STEP_QOS
@@ -139,7 +150,17 @@ class SimNode(Node):
         self.episode_index = -1
         self.reseed_requested = False
         self.add_post_set_parameters_callback(self.on_parameters_set)
-        self.reset_episode()
+        step_pubs = [self.joint_pub, self.imu_pub, self.twist_pub, self.scan_pub]
+        step_pubs += [*self.contact_pubs, self.reward_pub, self.episode_pub, self.tf_pub]
+        self.audience = Audience(
+            self, audience or [], step_pubs + [self.clock_pub] * self.publish_clock
+        )
+        if self.audience.names:
+            self.audience_timer = self.create_timer(
+                AUDIENCE_PERIOD, self.on_audience_check, clock=STEADY_CLOCK
+            )
+        else:
+            self.reset_episode()
 
         self.last_command_time = -np.inf
         # Steady clock: with use_sim_time the sim must not pace itself by its own /clock.
@@ -280,6 +301,8 @@ class SimNode(Node):
     # Callbacks
 
     def on_command(self, data: bytes) -> None:
+        if self.sim is None:
+            return  # no observation is out yet (wait_for_subscribers): an answer to nothing
         try:
             action, clipped = contract.effort_to_action(cdr.float64_array_data(data))
         except (contract.CommandError, cdr.CdrError) as err:
@@ -313,6 +336,8 @@ class SimNode(Node):
     def on_tick(self) -> None:
         """Realtime: one physics step; before the first command (wait_for_command) the walker
         holds still and its first observation is repeated every resend_period."""
+        if self.sim is None:
+            return  # waiting for wait_for_subscribers
         if self.wait_for_command and self.last_command_time == -np.inf:
             self.on_resend_check()
             return
@@ -323,9 +348,19 @@ class SimNode(Node):
     def on_resend_check(self) -> None:
         """Lockstep: a policy that missed the last observation (started late, or its command
         was sent before discovery finished) gets it again, so nobody waits forever."""
+        if self.sim is None:
+            return  # waiting for wait_for_subscribers
         if time.monotonic() - self.last_publish_time >= self.resend_period:
             self.publish_sensors()
             self.last_publish_time = time.monotonic()
+
+    def on_audience_check(self) -> None:
+        """wait_for_subscribers: the first episode starts once every named node matched every
+        per-step topic; until then nothing is published (the URDF aside, which is latched)."""
+        if not self.audience.ready():
+            return
+        self.audience_timer.cancel()
+        self.reset_episode()
 
     def on_parameters_set(self, params: list[Parameter]) -> None:
         """A change at run time takes effect (rclpy has checked its type, range and that it
@@ -345,6 +380,9 @@ class SimNode(Node):
             self.setup_visuals()
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        if self.sim is None:
+            response.message = "waiting for subscribers (wait_for_subscribers)"
+            return response
         self.reset_episode()
         response.success = True
         # The stamp lets a client tell the new episode's first observation from older ones.

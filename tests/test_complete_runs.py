@@ -1,0 +1,141 @@
+"""Bags complete from step 1: `wait_for_subscribers` holds the sim's first observation until the
+named nodes (a recorder) match every per-step topic, and a policy's first command until they
+match the commands; in one process and across processes."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from processes import Process, wait_for_bag
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
+from walker_ros import bags, contract
+from walker_ros.harness import RosHarness
+from walker_ros.nodes.audience import full_node_name
+from walker_ros.nodes.policy import PolicyNode, policy_act
+from walker_ros.nodes.recorder import RecorderNode
+from walker_ros.testing import next_domain_id
+
+RUNS, STEPS = 20, 300
+
+
+def test_node_names_resolve_like_topic_names(ros):
+    node = ros.add(Node, "here", namespace="/w1")
+    assert full_node_name(node, "recorder") == "/w1/recorder"
+    assert full_node_name(node, "/recorder") == "/recorder"
+    assert full_node_name(ros.add(Node, "root"), "recorder") == "/recorder"
+
+
+class ClockCounter(Node):
+    """Counts /clock messages (one a physics step) without decoding them."""
+
+    def __init__(self, **kwargs):
+        super().__init__("clock_counter", **kwargs)
+        self.count = 0
+        self.create_subscription(Clock, contract.CLOCK, self.on_clock, contract.STEP_QOS, raw=True)
+
+    def on_clock(self, data: bytes) -> None:
+        self.count += 1
+
+
+def test_the_sim_publishes_nothing_until_the_named_subscribers_match(ros, tmp_path):
+    sim = ros.add_sim(wait_for_subscribers=["recorder"])
+    counter = ros.add(ClockCounter)
+    policy = ros.add(PolicyNode, "random_policy", policy_act("random"))
+    assert ros.spin_until(
+        lambda: sim.audience.missing() and all("/recorder on" in m for m in sim.audience.missing())
+    ), sim.audience.missing()  # the others matched: only the recorder is missing
+    assert ros.spin_until(lambda: policy.commands.get_subscription_count() > 0)
+    ros.spin_for(0.5)  # nothing may happen meanwhile
+    assert counter.count == 0 and sim.physics_steps == 0
+    out = tmp_path / "bag"
+    recorder = ros.add(RecorderNode, parameter_overrides=[Parameter("output", value=str(out))])
+    assert ros.spin_until(lambda: sim.physics_steps > STEPS, timeout=60)
+    assert ros.spin_until(lambda: counter.count >= sim.physics_steps)
+    recorder.close()
+    (coverage,) = bags.step_coverage(out)
+    assert coverage.complete and coverage.last >= STEPS
+
+
+def test_a_policy_holds_its_first_command_until_the_named_subscribers_match(ros, tmp_path):
+    sim = ros.add_sim()
+    wait = [Parameter("wait_for_subscribers", value=["recorder"])]
+    policy = ros.add(PolicyNode, "random_policy", policy_act("random"), parameter_overrides=wait)
+    assert ros.spin_until(lambda: policy.held is not None)  # the first observation came
+    ros.spin_for(0.5)  # nothing may happen meanwhile
+    assert sim.physics_steps == 1 and policy.steps == 0
+    out = tmp_path / "bag"
+    recorder = ros.add(RecorderNode, parameter_overrides=[Parameter("output", value=str(out))])
+    assert ros.spin_until(lambda: sim.physics_steps > STEPS, timeout=60)
+    recorder.close()
+    assert bags.info(out).count(f"/{contract.COMMANDS}") > 0  # every one: the next test
+
+
+class EpisodeListener(Node):
+    """The sim's episode summaries."""
+
+    def __init__(self, **kwargs):
+        super().__init__("episode_listener", **kwargs)
+        self.episodes: list[contract.EpisodeSummary] = []
+        self.create_subscription(
+            DiagnosticArray,
+            contract.EPISODE,
+            lambda msg: self.episodes.append(contract.episode_summary(msg)),
+            contract.STEP_QOS,
+        )
+
+
+def complete(bag: Path, steps: int) -> bool:
+    """Steps 1..`steps` all there, and a command for each but perhaps the last."""
+    (coverage,) = bags.step_coverage(bag)
+    commands = bags.info(bag).count(f"/{contract.COMMANDS}")
+    return coverage.complete and coverage.last == steps and commands >= steps - 1
+
+
+def record_a_run(run_dir: Path) -> tuple[int, str]:
+    """A recorder, and a lockstep sim and a Q-learning policy that wait for it: three
+    processes started together in a fresh domain. The sim stops after one episode (1,600
+    steps: the policy stands; auto_reset off), the bag is checked as it is written, then the
+    three stop (policy, sim, recorder). Returns the steps and the processes' output."""
+    domain_id = next_domain_id()
+    out = run_dir / "bag"
+    recorder = Process(["recorder", "--ros-args", "-p", f"output:={out}"], domain_id, run_dir)
+    wait = ["-p", "wait_for_subscribers:=[recorder]"]
+    sim_args = ["-p", "mode:=lockstep", "-p", "auto_reset:=false", *wait]
+    sim = Process(["sim", "--ros-args", *sim_args], domain_id, run_dir)
+    policy = Process(["qlearning_policy", "--ros-args", *wait], domain_id, run_dir)
+    processes = [policy, sim, recorder]
+    try:
+        with RosHarness(domain_id=domain_id) as ros:
+            listener = ros.add(EpisodeListener)
+            if not ros.spin_until(lambda: listener.episodes, timeout=180):
+                pytest.fail("\n".join(p.output() for p in processes))
+        steps = listener.episodes[0].steps + 1  # step 1 is the reset's observation
+        recorded = wait_for_bag(out, run_dir, lambda bag: complete(bag, steps))
+        codes = [p.stop(signal.SIGINT) for p in processes]
+    finally:
+        for p in processes:
+            if p.proc.poll() is None:
+                p.proc.kill()
+    output = "\n".join(p.output() for p in processes)
+    assert recorded, f"{bags.step_coverage(out)}\n{output}"
+    assert codes == [0, 0, 0], output
+    return steps, output
+
+
+def test_twenty_runs_in_a_row_are_recorded_from_the_first_step(tmp_path):
+    """Every step from step 1 and every command: in lockstep the answer to step k makes step
+    k + 1 (the answer to the last, episode over, may still be on its way at the stop)."""
+    for run in range(RUNS):
+        run_dir = tmp_path / f"run_{run}"
+        run_dir.mkdir()
+        steps, output = record_a_run(run_dir)
+        assert steps >= STEPS
+        assert complete(run_dir / "bag", steps), (
+            f"run {run}: {bags.step_coverage(run_dir / 'bag')}\n{output}"
+        )
