@@ -9,11 +9,10 @@ import re
 import signal
 import subprocess
 import sys
-import threading
-import time
-from pathlib import Path
 
 import pytest
+from processes import WALKER_ROS, Process, wait_for_bag
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -27,8 +26,6 @@ from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode, type_name
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
-
-WALKER_ROS = Path(sys.executable).with_name("walker-ros")
 
 
 def test_an_existing_output_is_a_startup_error_never_an_overwrite(ros, tmp_path):
@@ -217,40 +214,6 @@ def test_sim_time_log_times_before_and_after_the_first_clock(ros, tmp_path):
     assert bags.info(out).log_time == bags.SIM_TIME
 
 
-class Process:
-    """A `walker-ros` subprocess whose output a test can wait for."""
-
-    def __init__(self, args, domain_id, cwd):
-        env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
-        self.proc = subprocess.Popen(
-            [str(WALKER_ROS), *args],
-            env=env,
-            cwd=cwd,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        self.lines: list[str] = []
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def _read(self):
-        for line in iter(self.proc.stdout.readline, ""):
-            self.lines.append(line)
-
-    def wait_for(self, text, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if any(text in line for line in self.lines):
-                return True
-            time.sleep(0.05)
-        return False
-
-    def output(self):
-        self.reader.join(timeout=5)
-        return "".join(self.lines)
-
-
 def run_walker(ros, tmp_path, out, sig):
     """A recorder process records the sim and policy of this process; then `sig` ends it.
 
@@ -271,9 +234,18 @@ def run_walker(ros, tmp_path, out, sig):
         assert ros.spin_until(lambda: all(p.get_subscription_count() for p in pubs), 20)
         policy = ros.add(PolicyNode, "random_policy", policy_act("random"))
         assert ros.spin_until(lambda: policy.commands.get_subscription_count() >= 2, 20)
-        assert ros.spin_until(lambda: sim.physics_steps > 500, timeout=30)
+        assert ros.spin_until(lambda: sim.physics_steps > 500, timeout=60)
+        # Nothing spins from here on, so the loop stands still. Once the recorder acknowledged
+        # every message it holds them all, queued before its stop timer (the executor runs
+        # events in order): however slow it is, the bag gets every step.
+        sent = [*pubs, sim.clock_pub, sim.tf_pub, policy.commands]
+        assert all(p.wait_for_all_acked(Duration(seconds=60)) for p in sent)
         if sig == signal.SIGKILL:
-            ros.spin_for(1.5)  # past the recorder's flush period
+            steps = sim.physics_steps
+            flushed = wait_for_bag(
+                out, tmp_path, lambda b: bags.info(b).count("/joint_states") >= steps
+            )
+            assert flushed, recorder.output()
         recorder.proc.send_signal(sig)
         code = recorder.proc.wait(timeout=20)
     finally:
@@ -285,10 +257,11 @@ def run_walker(ros, tmp_path, out, sig):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_close_the_bag_completely(ros, tmp_path, sig):
     out = tmp_path / "signalled"
-    code, output, _ = run_walker(ros, tmp_path, out, sig)
+    code, output, sim = run_walker(ros, tmp_path, out, sig)
     assert code == 0 and "Traceback" not in output, output
     info = bags.info(out)
-    assert info.count("/joint_states") > 400  # the recorder lags a little behind
+    (coverage,) = bags.step_coverage(out)
+    assert coverage.complete and coverage.last == sim.physics_steps
     with AnyReader([out]) as reader:
         assert sum(1 for _ in reader.messages()) == info.messages
     result = bags.transitions(out)  # recorded from the first step: lockstep pairing holds
@@ -304,7 +277,7 @@ def test_after_sigkill_reindex_recovers_the_flushed_messages(ros, tmp_path):
     with pytest.raises(bags.BagError, match="reindex"):
         bags.info(out)
     info = bags.reindex(out)
-    assert 400 < info.count("/joint_states") <= sim.physics_steps + 1  # + 1: the resend
+    assert info.count("/joint_states") >= sim.physics_steps  # (and the resends of step 1)
     assert info.log_time == bags.RECEIVE_TIME  # found from the data
     with AnyReader([out]) as reader:
         for connection, _, raw in reader.messages():
