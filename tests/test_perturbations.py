@@ -289,3 +289,11 @@ def test_robustness_targets_run_in_two_processes_as_in_one(capsys):
     assert json.loads(capsys.readouterr().out)["policies"]["random"] == two
     assert {r["condition"] for r in two} == {r.condition for r in SUITE}
     assert all(r["middle"] or r["condition"] in ("nominal", "combined") for r in two)
+
+
+def test_robustness_markdown_has_a_column_per_policy(capsys):
+    argv = ["robustness", "--policy", "random", "--policy", "mc", "--episodes", "1"]
+    assert cli.main([*argv, "--targets", "--markdown", "--jobs", "1"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0] == "| condition | level | random | mc |"
+    assert len(lines) == 2 + len([r for r in SUITE if r.middle]) + 2  # + nominal, combined

@@ -114,6 +114,20 @@ def format_table(label: str, rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def format_markdown(results: dict[str, list[dict]]) -> str:
+    """One Markdown table: a row per condition and level, 'mean (fall rate)' per policy."""
+    labels = list(results)
+    lines = [
+        "| condition | level | " + " | ".join(labels) + " |",
+        "|---|---|" + "---|" * len(labels),
+    ]
+    for i, row in enumerate(next(iter(results.values()))):
+        level = f"**{row['level']}**" if row["middle"] else row["level"]
+        cells = [f"{results[k][i]['mean']:.1f} ({results[k][i]['fall_rate']:.0%})" for k in labels]
+        lines.append(f"| {row['condition']} | {level} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def plot(results: dict[str, list[dict]], path: str) -> None:
     """Return and fall rate against level, a panel per condition, a line per policy."""
     from matplotlib.figure import Figure  # the Agg canvas, no pyplot and no display
@@ -169,6 +183,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--targets", action="store_true", help="only nominal, the middle levels and combined"
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--markdown", action="store_true", help="print one Markdown table, a column per policy"
+    )
     parser.add_argument("--plot", metavar="OUT.png", help="draw return and fall rate by level")
 
 
@@ -201,6 +218,8 @@ def main(args: argparse.Namespace) -> int:
         plot(results, args.plot)
     if args.json:
         print(json.dumps({"episodes": args.episodes, "seed": args.seed, "policies": results}))
+    elif args.markdown:
+        print(format_markdown(results))
     else:
         print("\n\n".join(format_table(label, table) for label, table in results.items()))
     return 0
