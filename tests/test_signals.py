@@ -131,7 +131,8 @@ def handles_sigterm(pid: int) -> bool:
 
 class CpuWait:
     """Seconds the threads of a process waited for a CPU (/proc/PID/task/*/schedstat), kept
-    for threads that have ended too: a stop's DDS threads starved by load slow it as well."""
+    for threads that have ended too (a stop's DDS threads starved by load slow it as well),
+    and this thread's own wait: while it waits, an exit goes unnoticed."""
 
     def __init__(self, pid: int):
         self.pid = pid
@@ -139,9 +140,10 @@ class CpuWait:
         self.start = self.read()
 
     def read(self) -> float:
-        for task in Path(f"/proc/{self.pid}/task").glob("*"):
+        tasks = [*Path(f"/proc/{self.pid}/task").glob("*"), Path("/proc/thread-self")]
+        for task in tasks:
             with contextlib.suppress(OSError):
-                self.threads[task.name] = int((task / "schedstat").read_text().split()[1])
+                self.threads[str(task)] = int((task / "schedstat").read_text().split()[1])
         return sum(self.threads.values()) / 1e9
 
     def since_start(self) -> float:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import faulthandler
 import os
 import signal
+import sys
 
 STOP_DEADLINE = 2.0  # s from the first signal to the exit
 RETRY_PERIOD = 0.2  # s between KeyboardInterrupts while the start-up goes on
@@ -36,6 +37,14 @@ def install() -> None:
         signal.signal(sig, _on_signal)
     signal.signal(signal.SIGALRM, _on_alarm)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    sys.unraisablehook = _quiet_interrupts
+
+
+def _quiet_interrupts(unraisable: sys.UnraisableHookArgs) -> None:
+    """A start-up KeyboardInterrupt raised inside a __del__ or weakref callback is ignored
+    there (the next one ends the start-up): no traceback for it, others as ever."""
+    if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+        sys.__unraisablehook__(unraisable)
 
 
 def requested() -> bool:
