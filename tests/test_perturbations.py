@@ -297,3 +297,30 @@ def test_robustness_markdown_has_a_column_per_policy(capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0] == "| condition | level | random | mc |"
     assert len(lines) == 2 + len([r for r in SUITE if r.middle]) + 2  # + nominal, combined
+
+
+def test_the_shipped_robust_model_reads_its_commands_and_agrees_through_ros(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
+    act = load_act("td3", "robust")
+    assert isinstance(act, HistoryAct) and act.history.length == 2
+    conditions = Conditions.parse({"command_delay": 1, "motor_strength": 0.8})
+    local = evaluate(load_act("td3", "robust"), 1, seed=21, conditions=conditions)
+    through_ros = evaluate_through_ros(load_act("td3", "robust"), 1, seed=21, conditions=conditions)
+    assert through_ros.returns == local.returns and through_ros.steps == local.steps
+    assert local.outcomes == ["finished"]  # it walks where the nominal model falls
+    nominal = evaluate(load_act("td3", "nominal"), 1, seed=21, conditions=conditions)
+    assert nominal.outcomes == ["fell"]
+
+
+def test_a_policy_node_takes_the_robust_model_by_name(ros):
+    from rclpy.parameter import Parameter
+
+    from walker_ros.nodes.policy import PolicyNode, policy_act
+
+    node = ros.add(
+        PolicyNode,
+        "td3_policy",
+        policy_act("td3"),
+        parameter_overrides=[Parameter("model", value="robust")],
+    )
+    assert isinstance(node.act, HistoryAct)
