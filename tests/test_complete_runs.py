@@ -5,17 +5,16 @@ match the commands; in one process and across processes."""
 from __future__ import annotations
 
 import signal
+import time
 from pathlib import Path
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from processes import Process, wait_for_bag
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from walker_ros import bags, contract
-from walker_ros.harness import RosHarness
 from walker_ros.nodes.audience import full_node_name
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode
@@ -76,20 +75,6 @@ def test_a_policy_holds_its_first_command_until_the_named_subscribers_match(ros,
     assert bags.info(out).count(f"/{contract.COMMANDS}") > 0  # every one: the next test
 
 
-class EpisodeListener(Node):
-    """The sim's episode summaries."""
-
-    def __init__(self, **kwargs):
-        super().__init__("episode_listener", **kwargs)
-        self.episodes: list[contract.EpisodeSummary] = []
-        self.create_subscription(
-            DiagnosticArray,
-            contract.EPISODE,
-            lambda msg: self.episodes.append(contract.episode_summary(msg)),
-            contract.STEP_QOS,
-        )
-
-
 def complete(bag: Path, steps: int) -> bool:
     """Steps 1..`steps` all there, and a command for each but perhaps the last."""
     (coverage,) = bags.step_coverage(bag)
@@ -110,12 +95,22 @@ def record_a_run(run_dir: Path) -> tuple[int, str]:
     sim = Process(["sim", "--ros-args", *sim_args], domain_id, run_dir)
     policy = Process(["qlearning_policy", "--ros-args", *wait], domain_id, run_dir)
     processes = [policy, sim, recorder]
+    ended: list[int] = []
+
+    def episode_recorded(bag: Path) -> bool:
+        # From the bag, not a listener of our own: the one `episode` message is volatile,
+        # and a listener that matched late (under load) would never see it.
+        rows = bags.episodes(bag).rows
+        ended.extend(row.steps for row in rows[:1])
+        return bool(rows)
+
     try:
-        with RosHarness(domain_id=domain_id) as ros:
-            listener = ros.add(EpisodeListener)
-            if not ros.spin_until(lambda: listener.episodes, timeout=180):
-                pytest.fail("\n".join(p.output() for p in processes))
-        steps = listener.episodes[0].steps + 1  # step 1 is the reset's observation
+        deadline = time.monotonic() + 60
+        while not out.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        if not out.exists() or not wait_for_bag(out, run_dir, episode_recorded, timeout=180):
+            pytest.fail("\n".join(p.output() for p in processes))
+        steps = ended[0] + 1  # step 1 is the reset's observation
         recorded = wait_for_bag(out, run_dir, lambda bag: complete(bag, steps))
         codes = [p.stop(signal.SIGINT) for p in processes]
     finally:

@@ -189,7 +189,10 @@ class Reader:
         connections = [c for c in self.reader.connections if c.topic in wanted]
         deserialize = self.reader.deserialize
         for connection, t, raw in self.reader.messages(connections=connections):
-            yield wanted[connection.topic], t, deserialize(raw, connection.msgtype)
+            # A reindexed bag can hand back other topics' messages too (seen with the
+            # latched robot_description): keep to the ones asked for.
+            if connection.topic in wanted:
+                yield wanted[connection.topic], t, deserialize(raw, connection.msgtype)
 
     def close(self) -> None:
         self.reader.close()
