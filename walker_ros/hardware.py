@@ -32,3 +32,23 @@ def native_bf16(flags: str | None = None) -> bool:
     """True when the CPU multiplies bf16 matrices natively (else autocast emulates it, slowly)."""
     present = set((_cpuinfo().get("flags", "") if flags is None else flags).split())
     return any(flag in present for flag in BF16_FLAGS)
+
+
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def choose_precision(choice: str = "auto", flags: str | None = None) -> str:
+    """'bf16' or 'fp32': `choice` itself, or for 'auto' bf16 exactly where it is native."""
+    if choice not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, not {choice!r}")
+    if choice != "auto":
+        return choice
+    return "bf16" if native_bf16(flags) else "fp32"
+
+
+def precision_reason(precision: str, flags: str | None = None) -> str:
+    """Why this precision, in words, for logs and run records."""
+    native = native_bf16(flags)
+    if precision == "bf16":
+        return "native bf16" if native else "bf16 asked for; emulated on this CPU, slow"
+    return "fp32: no native bf16 on this CPU" if not native else "fp32 asked for"

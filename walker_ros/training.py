@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import multiprocessing
 import sys
 import time
 from collections.abc import Callable
@@ -19,8 +20,10 @@ from tqdm import tqdm
 
 from walker_ros.agents.errors import ModelError
 from walker_ros.agents.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
+from walker_ros.collection import Exploration, InlineCollector, WorkerCollector
 from walker_ros.command_history import CommandHistory, HistoryAct
 from walker_ros.evaluation import evaluate
+from walker_ros.hardware import choose_precision, cpu_name, precision_reason
 from walker_ros.perturbations import Conditions
 from walker_ros.walker_env import FALL_REWARD
 
@@ -37,7 +40,7 @@ class TrainConfig:
     seed: int = 0
     """Seeds the learner and the first env reset; later resets continue the env's RNG."""
     out_dir: str = "runs/td3"
-    """Folder for episodes.csv, evals.csv, checkpoint.pt, best.pt and final.pt."""
+    """Folder for episodes.csv, evals.csv, checkpoint.pt, best.pt, final.pt (and solved.*)."""
     checkpoint_interval: int = 25_000
     """Steps between full checkpoints (learner, optimisers, replay buffer, RNGs)."""
     eval_interval: int = 10_000
@@ -59,23 +62,24 @@ class TrainConfig:
     conditions: dict[str, str] = dataclasses.field(default_factory=dict)
     """Real-robot conditions for evaluation ({name: 'value' or 'low..high'}, see
     walker_ros.perturbations); the training env is the caller's."""
-    warm_start: str | None = None
-    """A TD3 policy file whose actor the learner starts from (see TD3.warm_start)."""
     curriculum_steps: int = 0
     """Envs with set_difficulty (PerturbedEnv) widen their conditions from nominal to full
     over this many steps (0: full from the start)."""
-
-
-def step_outcome(terminated: bool, reward: float, info: dict) -> str:
-    """The env's own 'outcome' (RosWalkerEnv, PerturbedEnv) or the reward's reading of it."""
-    return info.get("outcome") or episode_outcome(terminated, reward)
-
-
-def episode_outcome(terminated: bool, reward: float) -> str:
-    """'fell', 'finished' or 'time_limit': BipedalWalker gives exactly -100 for a fall."""
-    if not terminated:
-        return "time_limit"
-    return "fell" if reward == FALL_REWARD else "finished"
+    precision: str = "auto"
+    """'auto': bf16 autocast where the CPU multiplies bf16 natively (AMX, AVX-512 BF16), else
+    fp32; or 'fp32', 'bf16' (see walker_ros.hardware.choose_precision)."""
+    collect_in_worker: bool = True
+    """With an env factory: a worker process steps the env while this one updates, and
+    evaluations run in a third process (False: all in this process, as with Env objects)."""
+    sync_interval: int = 50
+    """Worker collection: env steps per chunk; the worker's actor is this many updates old."""
+    target_return: float | None = None
+    """Stop when an evaluation reaches this mean and a `target_episodes` check on
+    `target_seed` confirms it (solved.pt, solved.json); None: train to total_steps."""
+    target_episodes: int = 100
+    """Episodes of the check that confirms target_return."""
+    target_seed: int = 2_000_000
+    """First seed of the confirming check (apart from the training and evaluation seeds)."""
 
 
 class _CsvLog:
@@ -113,104 +117,218 @@ def load_dataset(agent: TD3, path: str | Path, fall_reward: float | None = None)
     return n
 
 
-def step_all(envs: list[gym.Env], actions: list[np.ndarray]) -> list[tuple]:
-    """One step of every env. Envs with send/receive (RosWalkerEnv) get all commands first,
-    so sims in other processes step in parallel, as a vector env."""
-    if all(hasattr(env, "send") for env in envs):
-        for env, action in zip(envs, actions):
-            env.send(action)
-        return [env.receive() for env in envs]
-    return [env.step(action) for env, action in zip(envs, actions)]
+class _Evaluator:
+    """Evaluations of actor snapshots, in order: in this process (each one done when
+    submitted), or in a worker process so the learner goes on meanwhile."""
+
+    def __init__(self, in_worker: bool):
+        self.pending: list[dict] = []
+        self.done: list[tuple[dict, dict]] = []
+        self.process = None
+        if in_worker:
+            context = multiprocessing.get_context("spawn")
+            self.connection, theirs = context.Pipe()
+            self.process = context.Process(
+                target=_evaluate_requests, args=(theirs,), name="walker_ros-evaluator", daemon=True
+            )
+            self.process.start()
+            theirs.close()
+
+    def submit(self, job: dict, act, episodes: int, seed: int, hardcore: bool, spans) -> None:
+        """Evaluate `act` (picklable) for `episodes` from `seed`; `job` comes back with it."""
+        if self.process is None:
+            self.done.append((job, _evaluate(act, episodes, seed, hardcore, spans)))
+        else:
+            self.connection.send((act, episodes, seed, hardcore, spans))
+            self.pending.append(job)
+
+    def ready(self, wait: bool = False) -> list[tuple[dict, dict]]:
+        """The evaluations finished since the last call (all of them with `wait`)."""
+        while self.pending and (wait or self.connection.poll()):
+            self.done.append((self.pending.pop(0), self.connection.recv()))
+        done, self.done = self.done, []
+        return done
+
+    def close(self) -> None:
+        if self.process is not None:
+            self.process.kill()  # an evaluation in progress is not worth waiting for
+            self.process.join()
+            self.connection.close()
+
+
+def _evaluate(act, episodes: int, seed: int, hardcore: bool, spans: dict) -> dict:
+    conditions = Conditions.parse(spans)
+    return evaluate(act, episodes, seed, hardcore, conditions=conditions).summary()
+
+
+def _evaluate_requests(connection) -> None:
+    """The evaluator process: answers each request with its summary until the pipe closes."""
+    try:
+        while True:
+            connection.send(_evaluate(*connection.recv()))
+    except (EOFError, KeyboardInterrupt):
+        pass
+
+
+def _crossed(before: int, after: int, interval: int) -> bool:
+    """Whether (before, after] holds a multiple of interval (0: never)."""
+    return bool(interval) and before // interval != after // interval
 
 
 def train_td3(
-    env: gym.Env | list[gym.Env],
+    env: gym.Env | list[gym.Env] | Callable[[], gym.Env],
     cfg: TrainConfig,
     agent_cfg: TD3Config | None = None,
     log: Callable[[str], None] = print,
     on_episode: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> TD3:
-    """Train until cfg.total_steps (or should_stop()), resuming from out_dir/checkpoint.pt.
+    """Train until cfg.total_steps, cfg.target_return or should_stop(), resuming from
+    out_dir/checkpoint.pt; one update per env transition.
 
-    `env` may be a list: each step collects one transition from every env, and the learner
-    makes one update per transition, as with a single env.
+    `env` is an Env, a list of Envs stepped in turn (one transition from each per round, as a
+    vector env), or a picklable factory of Envs such as EnvSpec: with cfg.collect_in_worker a
+    worker process steps that env while this one updates, and another runs the evaluations.
     """
-    envs = env if isinstance(env, list) else [env]
     torch.set_num_threads(cfg.torch_threads)
     torch.set_flush_denormal(True)  # subnormal Adam state is slow on CPU
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    space = envs[0]
-    agent = TD3(space.observation_space.shape[0], space.action_space.shape[0], agent_cfg, cfg.seed)
+    precision = choose_precision(cfg.precision)
+    agent_cfg = dataclasses.replace(agent_cfg or TD3Config(), bf16=precision == "bf16")
+    log(f"precision {precision} on {cpu_name()} ({precision_reason(precision)})")
+    in_worker = callable(env) and cfg.collect_in_worker
+    envs = (
+        None if in_worker else [env()] if callable(env) else env if isinstance(env, list) else [env]
+    )
+    probe = env() if in_worker else envs[0]
+    agent = TD3(probe.observation_space.shape[0], probe.action_space.shape[0], agent_cfg, cfg.seed)
+    if in_worker:
+        probe.close()
     history = CommandHistory.length_for(agent.obs_dim)
-    conditions = Conditions.parse(cfg.conditions)
-    step, episode = 0, 0
+    step, episode, updates_done = 0, 0, 0
     checkpoint = out / "checkpoint.pt"
     if checkpoint.exists():
         state = load_tensors(checkpoint)
         agent.load_training_state(state["agent"])
         step, episode = int(state["step"]), int(state["episode"])
+        updates_done = int(state.get("updates_done", max(0, step - agent.config.learning_starts)))
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
-    elif cfg.warm_start:
-        agent.warm_start(cfg.warm_start)
-        log(f"actor starts from {cfg.warm_start}")
-    if cfg.dataset and not checkpoint.exists():
+    elif cfg.dataset:
         n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
         log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
         for _ in range(cfg.offline_updates):
             agent.update()
     (out / "config.json").write_text(
         json.dumps(
-            {"train": dataclasses.asdict(cfg), "td3": dataclasses.asdict(agent.config)}, indent=2
+            {
+                "train": dataclasses.asdict(cfg),
+                "td3": dataclasses.asdict(agent.config),
+                "precision": precision,
+                "cpu": cpu_name(),
+            },
+            indent=2,
         )
     )
     episodes_log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
     evals_log = _CsvLog(out / "evals.csv", EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in _read_csv(out / "evals.csv")), default=-np.inf)
     start_time, start_step = time.perf_counter(), step
+    exploration = Exploration(
+        agent.act_dim,
+        agent.config.exploration_noise,
+        agent.config.learning_starts,
+        cfg.curriculum_steps,
+    )
+    if in_worker:
+        collector = WorkerCollector(env, 1, exploration, cfg.seed, step, episode)
+        chunk_steps = cfg.sync_interval
+    else:
+        collector = InlineCollector(envs, exploration, cfg.seed, step, episode)
+        chunk_steps = len(envs)
+    evaluator = _Evaluator(in_worker)
+    spans = dict(cfg.conditions)
+    solved = (out / "solved.json").exists()
 
     def save_checkpoint() -> None:
-        # Between steps; an episode in progress is not replayed on resume.
-        save_tensors(
-            {"agent": agent.training_state(), "step": step, "episode": episode}, checkpoint
-        )
+        # Between chunks; an episode in progress is not replayed on resume.
+        state = {"agent": agent.training_state(), "step": step, "episode": episode}
+        save_tensors({**state, "updates_done": updates_done}, checkpoint)
 
-    # A resumed run cannot restore an env's internal RNG: it reseeds with seed + episode.
-    obs = [e.reset(seed=cfg.seed + episode + i)[0] for i, e in enumerate(envs)]
-    ep_return, ep_len = [0.0] * len(envs), [0] * len(envs)
+    def snapshot():
+        actor = NumpyActor(agent.actor)  # fast at batch size 1, and picklable
+        return HistoryAct(actor, history) if history else actor
+
+    def on_evaluated(job: dict, summary: dict) -> None:
+        nonlocal best_mean, solved
+        if job["kind"] == "target":
+            log(f"step {job['step']}: {summary['episodes']}-episode check {summary['mean']:.1f}")
+            if summary["mean"] >= cfg.target_return and not solved:
+                solved = True
+                save_tensors(job["policy"], out / "solved.pt")
+                record = {k: job[k] for k in ("step", "episode", "wall_s")}
+                record |= {k: v for k, v in summary.items() if k != "returns"}
+                record["checked_wall_s"] = round(time.perf_counter() - start_time, 1)
+                (out / "solved.json").write_text(json.dumps(record, indent=2))
+            return
+        evals_log.write(
+            {k: job[k] for k in ("step", "episode", "wall_s")}
+            | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+        )
+        log(f"step {job['step']}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
+        bar.set_postfix_str(f"eval {summary['mean']:.1f}")
+        if summary["mean"] > best_mean:
+            best_mean = summary["mean"]
+            save_tensors(job["policy"], out / "best.pt")
+        if cfg.target_return is not None and summary["mean"] >= cfg.target_return and not solved:
+            act = job["act"]
+            evaluator.submit(
+                {**job, "kind": "target"},
+                act,
+                cfg.target_episodes,
+                cfg.target_seed,
+                cfg.hardcore,
+                spans,
+            )
+
     losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
     # On a terminal only (disable=None): steps/s, elapsed, remaining, the last evaluation.
     bar = tqdm(total=cfg.total_steps, initial=step, unit="step", disable=None, file=sys.stderr)
-    curriculum = [e.unwrapped for e in envs if hasattr(e.unwrapped, "set_difficulty")]
-    while step < cfg.total_steps and not should_stop():
-        if cfg.curriculum_steps and step < cfg.curriculum_steps + len(envs):
-            for env_ in curriculum:
-                env_.set_difficulty(min(1.0, step / cfg.curriculum_steps))
-        actions = [agent.explore(o, step) for o in obs]
-        for i, (next_obs, reward, terminated, truncated, info) in enumerate(
-            step_all(envs, actions)
-        ):
-            outcome = step_outcome(terminated, float(reward), info)
-            train_reward = float(reward)
-            if cfg.fall_reward is not None and outcome == "fell":
-                train_reward += cfg.fall_reward - FALL_REWARD  # only the fall's part changes
-            agent.buffer.add(obs[i], actions[i], train_reward, next_obs, terminated)
-            obs[i] = next_obs
-            ep_return[i] += float(reward)
-            ep_len[i] += 1
-            step += 1
-            if step > agent.config.learning_starts:
+    live = agent.predict  # inline: acts with the networks as they are at each step
+    try:
+        if step < cfg.total_steps and not solved:
+            collector.request(
+                snapshot() if in_worker else live, min(chunk_steps, cfg.total_steps - step)
+            )
+        while step < cfg.total_steps and not solved:
+            # One update per transition in the buffer past learning_starts; in the worker
+            # mode these overlap the collection of the next chunk.
+            for _ in range(max(0, step - agent.config.learning_starts) - updates_done):
                 for name, value in agent.update().items():
                     losses[name].append(value)
-            if terminated or truncated:
-                wall = time.perf_counter() - start_time
-                row = {
-                    "episode": episode,
-                    "step": step,
-                    "return": round(ep_return[i], 3),
-                    "length": ep_len[i],
-                    "outcome": outcome,
+                updates_done += 1
+            chunk = collector.result()
+            before = step
+            for obs, action, reward, next_obs, terminated, outcome in zip(
+                chunk.obs,
+                chunk.actions,
+                chunk.rewards,
+                chunk.next_obs,
+                chunk.terminated,
+                chunk.outcomes,
+            ):
+                if cfg.fall_reward is not None and outcome == "fell":
+                    reward += cfg.fall_reward - FALL_REWARD  # only the fall's part changes
+                agent.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+            step += len(chunk)
+            stopping = should_stop()
+            if step < cfg.total_steps and not stopping:
+                collector.request(
+                    snapshot() if in_worker else live, min(chunk_steps, cfg.total_steps - step)
+                )
+            wall = time.perf_counter() - start_time
+            for row in chunk.episodes:
+                row |= {
                     "wall_s": round(wall, 1),
                     "steps_per_s": round((step - start_step) / max(wall, 1e-9), 1),
                     **{k: float(np.mean(v)) if v else float("nan") for k, v in losses.items()},
@@ -219,38 +337,38 @@ def train_td3(
                 episodes_log.write(row)
                 if on_episode is not None:
                     on_episode(row)
-                episode += 1
-                bar.update(step - bar.n)
-                obs[i], _ = envs[i].reset()
-                ep_return[i], ep_len[i] = 0.0, 0
-            if cfg.eval_interval and step % cfg.eval_interval == 0:
-                actor = NumpyActor(agent.actor)  # a snapshot, fast at batch size 1
-                act = HistoryAct(actor, history) if history else actor
-                result = evaluate(
-                    act, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore, conditions=conditions
-                )
-                returns = np.array(result.returns)
-                evals_log.write(
-                    {
-                        "step": step,
-                        "episode": episode,
-                        "mean": round(float(returns.mean()), 3),
-                        "std": round(float(returns.std()), 3),
-                        "min": round(float(returns.min()), 3),
-                        "max": round(float(returns.max()), 3),
-                        "wall_s": round(time.perf_counter() - start_time, 1),
-                    }
-                )
-                log(f"step {step}: eval mean {returns.mean():.1f} +- {returns.std():.1f}")
-                bar.set_postfix_str(f"eval {returns.mean():.1f}")
-                if returns.mean() > best_mean:
-                    best_mean = float(returns.mean())
-                    save_tensors(agent.policy_state(), out / "best.pt")
-            if step % cfg.checkpoint_interval == 0:
+                episode = row["episode"] + 1
+            bar.update(step - bar.n)
+            if _crossed(before, step, cfg.eval_interval):
+                act = snapshot()
+                job = {
+                    "kind": "eval",
+                    "step": step,
+                    "episode": episode,
+                    "wall_s": round(wall, 1),
+                    "policy": agent.policy_state(),
+                    "act": act,
+                }
+                evaluator.submit(job, act, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore, spans)
+            for job, summary in evaluator.ready():
+                on_evaluated(job, summary)
+            if _crossed(before, step, cfg.checkpoint_interval):
                 save_checkpoint()
-    bar.close()
+            if stopping:
+                break
+        if step >= cfg.total_steps:
+            for _ in range(max(0, step - agent.config.learning_starts) - updates_done):
+                agent.update()
+                updates_done += 1
+            while finished := evaluator.ready(wait=True):  # a check can follow an evaluation
+                for job, summary in finished:
+                    on_evaluated(job, summary)
+    finally:
+        collector.close()
+        evaluator.close()
+        bar.close()
     save_checkpoint()
-    if step >= cfg.total_steps:
+    if step >= cfg.total_steps or solved:
         save_tensors(agent.policy_state(), out / "final.pt")
     episodes_log.close()
     evals_log.close()

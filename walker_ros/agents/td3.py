@@ -37,12 +37,7 @@ class TD3Config:
     buffer_size: int = 200_000
     """Replay buffer capacity (oldest transitions are overwritten)."""
     learning_starts: int = 10_000
-    """No updates for this many first steps (uniform-random actions then, see random_start)."""
-    random_start: bool = True
-    """Act uniformly at random until learning_starts (False: a warm-started actor explores)."""
-    actor_warmup: int = 0
-    """Critic-only updates before the actor and targets learn (lets a fresh critic catch up
-    with a warm-started actor instead of dragging it off)."""
+    """No updates (and uniform-random actions) for this many first steps."""
     exploration_noise: float = 0.1
     """Std of the Gaussian noise added to the actor's action while collecting."""
     policy_noise: float = 0.2
@@ -165,7 +160,6 @@ class TD3:
         self.obs_dim, self.act_dim = obs_dim, act_dim
         torch.manual_seed(seed)
         self.generator = torch.Generator().manual_seed(seed)
-        self.rng = np.random.default_rng(seed)
         self.actor = Actor(obs_dim, act_dim, cfg.hidden)
         self.critic1 = Critic(obs_dim, act_dim, cfg.hidden)
         self.critic2 = Critic(obs_dim, act_dim, cfg.hidden)
@@ -186,13 +180,6 @@ class TD3:
     def predict(self, obs: np.ndarray) -> np.ndarray:
         """The deterministic action for one observation (evaluation and deployment)."""
         return self.actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
-
-    def explore(self, obs: np.ndarray, step: int) -> np.ndarray:
-        """The action to take while collecting experience at global step `step`."""
-        if self.config.random_start and step < self.config.learning_starts:
-            return self.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
-        noise = self.rng.normal(0.0, self.config.exploration_noise, self.act_dim)
-        return np.clip(self.predict(obs) + noise, -1.0, 1.0).astype(np.float32)
 
     def update(self) -> dict[str, float]:
         """One critic step, and every `policy_delay` steps an actor and target step."""
@@ -217,7 +204,7 @@ class TD3:
         self.updates += 1
         losses = {"critic_loss": critic_loss.item()}
 
-        if self.updates % cfg.policy_delay == 0 and self.updates > cfg.actor_warmup:
+        if self.updates % cfg.policy_delay == 0:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
                 actor_loss = -self.critic1(obs, self.actor(obs)).mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
@@ -233,20 +220,6 @@ class TD3:
                         p_target.lerp_(p, cfg.tau)
             losses["actor_loss"] = actor_loss.item()
         return losses
-
-    def warm_start(self, path: str | Path) -> None:
-        """Start the actor (and its target) from a policy file's actor. Inputs this actor has
-        beyond the file's (e.g. a command history) start with zero weights, so the warm
-        actor first acts exactly as the file's does."""
-        source = TD3.load_policy(path)
-        if source.obs_dim > self.obs_dim or source.config.hidden != self.config.hidden:
-            raise ModelError(f"{path}: its actor does not fit this learner's")
-        state = source.actor.state_dict()
-        weight = torch.zeros_like(self.actor.fc1.weight)
-        weight[:, : source.obs_dim] = state["fc1.weight"]
-        state["fc1.weight"] = weight
-        self.actor.load_state_dict(state)
-        self.actor_target.load_state_dict(state)
 
     # Persistence: tensors only, loaded with weights_only=True (nothing is unpickled).
 
@@ -270,7 +243,6 @@ class TD3:
         state["buffer"] = self.buffer.state_dict()
         state["updates"] = self.updates
         state["torch_rng"] = self.generator.get_state()
-        state["numpy_rng"] = json.dumps(self.rng.bit_generator.state)
         return state
 
     def load_training_state(self, state: dict) -> None:
@@ -282,7 +254,6 @@ class TD3:
         self.buffer.load_state_dict(state["buffer"])
         self.updates = int(state["updates"])
         self.generator.set_state(state["torch_rng"])
-        self.rng.bit_generator.state = json.loads(state["numpy_rng"])
 
     @classmethod
     def load_policy(cls, path: str | Path) -> TD3:
@@ -291,7 +262,8 @@ class TD3:
         if state.get("format") != "walker_ros.td3/1":
             raise ModelError(f"{path}: not a walker_ros TD3 model")
         try:
-            fields = json.loads(state["config"])
+            known = {f.name for f in dataclasses.fields(TD3Config)}  # older files: more fields
+            fields = {k: v for k, v in json.loads(state["config"]).items() if k in known}
             fields["hidden"] = tuple(fields["hidden"])
             agent = cls(int(state["obs_dim"]), int(state["act_dim"]), TD3Config(**fields))
             agent.actor.load_state_dict(state["actor"])

@@ -12,12 +12,14 @@ from rclpy.node import Node
 
 from walker_ros import contract
 from walker_ros.agents.errors import ModelError
+from walker_ros.collection import EnvSpec
 from walker_ros.command_history import HistoryObservation
+from walker_ros.hardware import PRECISIONS
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
-from walker_ros.perturbations import PerturbedEnv
-from walker_ros.walker_env import FALL_REWARD, make_env
+from walker_ros.recipes import RECIPES
+from walker_ros.walker_env import FALL_REWARD
 
 ALGORITHMS = ("td3", "qlearning", "mc")
 SOURCES = ("local", "ros")
@@ -51,12 +53,26 @@ class TrainerNode(Node):
             "eval_episodes", 10, "td3: episodes per evaluation", minimum=1
         )
         self.hardcore = declare_("hardcore", False, "BipedalWalkerHardcore-v3")
-        self.fall_reward = declare_(
-            "fall_reward", -10.0, "training-only reward for a fall (-100: the env's own)"
+        self.recipe = declare_(
+            "recipe",
+            "fast",
+            "td3: named settings the parameters below start from",
+            choices=tuple(RECIPES),
         )
-        self.batch_size = declare_("batch_size", 100, "td3: minibatch size", minimum=1)
+        recipe = RECIPES[self.recipe]
+        self.fall_reward = declare_(
+            "fall_reward",
+            recipe.fall_reward,
+            "training-only reward for a fall (-100: the env's own)",
+        )
+        self.batch_size = declare_(
+            "batch_size", recipe.batch_size, "td3: minibatch size", minimum=1
+        )
         self.learning_starts = declare_(
-            "learning_starts", 10_000, "td3: env steps before the first update", minimum=0
+            "learning_starts",
+            10_000,
+            "td3: env steps before the first update",
+            minimum=0,
         )
         self.dataset = declare_(
             "dataset", "", "td3: an npz from `walker-ros bag export`, put in the buffer first"
@@ -67,12 +83,27 @@ class TrainerNode(Node):
         self.command_history = declare_(
             "command_history", 0, "the last N commands appended to the observation", minimum=0
         )
-        self.warm_start = declare_("warm_start", "", "td3: start from this model's actor")
-        self.actor_warmup = declare_(
-            "actor_warmup", 0, "td3 warm start: steps before the actor trains", minimum=0
+        self.hidden = declare_(
+            "hidden", list(recipe.hidden), "td3: hidden layer widths of every net"
+        )
+        self.precision = declare_(
+            "precision", "auto", "td3: auto (bf16 where native), fp32 or bf16", choices=PRECISIONS
+        )
+        self.parallel = declare_(
+            "parallel", True, "td3, local source: collect in a worker process beside the learner"
+        )
+        self.sync_interval = declare_(
+            "sync_interval", 50, "td3 parallel: env steps per actor sync", minimum=1
+        )
+        self.target_return = declare_(
+            "target_return", 0.0, "td3: stop once a 100-episode check reaches it (0: off)"
         )
         self.actor_lr = declare_(
-            "actor_lr", 1e-3, "td3: the actor's learning rate", minimum=0.0, maximum=1.0
+            "actor_lr",
+            1e-3,
+            "td3: the actor's learning rate",
+            minimum=0.0,
+            maximum=1.0,
         )
         self.curriculum_steps = declare_(
             "curriculum_steps", 0, "env steps over which perturb.* widen from nominal", minimum=0
@@ -97,12 +128,13 @@ class TrainerNode(Node):
             throttle_duration_sec=10.0,
         )
 
+    def env_spec(self) -> EnvSpec:
+        spans = {name: str(span) for name, span in self.conditions.spans.items()}
+        return EnvSpec(self.hardcore, spans, self.command_history)
+
     def make_envs(self) -> list:
         if self.source == "local":
-            if self.conditions.nominal:
-                envs = [make_env(self.hardcore)]
-            else:
-                envs = [PerturbedEnv(self.conditions, self.hardcore)]
+            return [self.env_spec()()]
         else:
             from walker_ros.ros_env import RosWalkerEnv, SimNotResponding
 
@@ -113,29 +145,32 @@ class TrainerNode(Node):
                 ]
             except SimNotResponding as err:
                 raise StartupError(f"{err}: start `walker-ros sim` (any mode) first") from None
-        if self.command_history:
-            envs = [HistoryObservation(env, self.command_history) for env in envs]
+            if self.command_history:
+                envs = [HistoryObservation(env, self.command_history) for env in envs]
         return envs
 
     def train(self, stopped: Callable[[], bool]) -> Path:
         """Train, then copy the model to OUTPUT/model.pt (td3) or OUTPUT/model.npz."""
         out = Path(self.output)
-        envs = self.make_envs()
-        try:
-            if self.algorithm == "td3":
-                model = self._train_td3(envs, out, stopped)
-            else:
-                model = self._train_tabular(envs[0], out, stopped)
-        finally:
-            for env in envs:
-                env.close()
+        if self.algorithm == "td3" and self.source == "local":  # the env is built where it runs
+            model = self._train_td3(self.env_spec(), out, stopped)
+        else:
+            envs = self.make_envs()
+            try:
+                if self.algorithm == "td3":
+                    model = self._train_td3(envs, out, stopped)
+                else:
+                    model = self._train_tabular(envs[0], out, stopped)
+            finally:
+                for env in envs:
+                    env.close()
         if model.exists():
             self.get_logger().info(f"model written to {model}")
         else:
             self.get_logger().warning("stopped before the first evaluation: no model yet")
         return model
 
-    def _train_td3(self, envs: list, out: Path, stopped: Callable[[], bool]) -> Path:
+    def _train_td3(self, envs, out: Path, stopped: Callable[[], bool]) -> Path:
         from walker_ros.agents.td3 import TD3Config
         from walker_ros.training import TrainConfig, train_td3
 
@@ -151,15 +186,17 @@ class TrainerNode(Node):
             dataset=self.dataset or None,
             offline_updates=self.offline_updates,
             conditions={n: str(s) for n, s in self.conditions.spans.items()},
-            warm_start=self.warm_start or None,
             curriculum_steps=self.curriculum_steps,
+            precision=self.precision,
+            collect_in_worker=self.parallel,
+            sync_interval=self.sync_interval,
+            target_return=self.target_return or None,
         )
         agent_cfg = TD3Config(
             batch_size=self.batch_size,
             learning_starts=self.learning_starts,
-            random_start=not self.warm_start,
-            actor_warmup=self.actor_warmup,
             actor_lr=self.actor_lr,
+            hidden=tuple(self.hidden),
         )
         try:
             train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)

@@ -1,0 +1,114 @@
+"""Parallel collection (a worker process steps the env while the learner updates) and the
+precision choice: nothing lost or duplicated across a stop and resume, runs reproducible,
+bf16 and fp32 learn the same."""
+
+import numpy as np
+import pytest
+import torch
+
+from walker_ros.agents.td3 import TD3, TD3Config, load_tensors
+from walker_ros.collection import EnvSpec
+from walker_ros.hardware import choose_precision
+from walker_ros.training import TrainConfig, train_td3
+
+TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
+
+
+def train(out, total_steps, should_stop=lambda: False, **extra):
+    cfg = TrainConfig(
+        total_steps=total_steps,
+        out_dir=str(out),
+        eval_interval=0,
+        checkpoint_interval=10_000,
+        sync_interval=50,
+        **extra,
+    )
+    return train_td3(EnvSpec(), cfg, TINY, log=lambda _: None, should_stop=should_stop)
+
+
+def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
+    chunks = []
+    train(tmp_path, 3_000, should_stop=lambda: chunks.append(1) or len(chunks) >= 12)
+    stopped = load_tensors(tmp_path / "checkpoint.pt")
+    stopped_at, episodes_then = int(stopped["step"]), int(stopped["episode"])
+    assert stopped_at == 600  # 12 chunks of 50: the chunk in flight was kept, not lost
+    assert not (tmp_path / "final.pt").exists()
+
+    buffer = train(tmp_path, 3_000).buffer
+    assert buffer.size == 3_000
+    # Replay every stored action: each transition is the env's answer to the one before, in
+    # order, with a new env where the resumed run built one (reset with seed + episode).
+    for i in range(buffer.size):
+        if i in (0, stopped_at):
+            env = EnvSpec()()
+            obs, _ = env.reset(seed=0 if i == 0 else episodes_then)
+        np.testing.assert_array_equal(buffer.obs[i].numpy(), np.float32(obs))
+        obs, reward, terminated, truncated, _ = env.step(buffer.actions[i].numpy())
+        np.testing.assert_array_equal(buffer.next_obs[i].numpy(), np.float32(obs))
+        assert buffer.rewards[i, 0].item() == np.float32(reward)
+        assert buffer.terminated[i, 0].item() == float(terminated)
+        if terminated or truncated:
+            obs, _ = env.reset()
+
+
+def test_worker_runs_are_a_function_of_their_seed(tmp_path):
+    first = train(tmp_path / "a", 800)
+    second = train(tmp_path / "b", 800)
+    assert torch.equal(first.buffer.actions[:800], second.buffer.actions[:800])
+    for mine, theirs in zip(first.actor.parameters(), second.actor.parameters()):
+        assert torch.equal(mine, theirs)
+    assert first.updates == second.updates == 600  # one per transition past learning_starts
+
+
+def test_the_run_record_says_which_precision_it_chose(tmp_path):
+    import json
+
+    train(tmp_path, 300, precision="fp32")
+    record = json.loads((tmp_path / "config.json").read_text())
+    assert record["precision"] == "fp32" and record["td3"]["bf16"] is False
+    assert record["cpu"]
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [
+        ("fpu sse2 avx2 fma", "fp32"),  # Zen 1 to 3: bf16 only emulated
+        ("avx2 avx512f avx512_bf16", "bf16"),  # Zen 4, Cooper Lake
+        ("avx2 avx512f amx_bf16 amx_tile", "bf16"),  # Sapphire Rapids
+    ],
+)
+def test_auto_precision_is_bf16_exactly_where_it_is_native(flags, expected):
+    assert choose_precision("auto", flags) == expected
+    assert choose_precision("fp32", flags) == "fp32"
+    assert choose_precision("bf16", flags) == "bf16"
+
+
+def test_an_unknown_precision_is_refused():
+    with pytest.raises(ValueError, match="precision must be one of"):
+        choose_precision("fp16")
+
+
+def learn_a_bandit(bf16: bool) -> tuple[np.ndarray, np.ndarray]:
+    """TD3 on one-step episodes whose best action is known (a* = tanh of a fixed linear map
+    of the observation); returns the learned and the best actions on held-out observations."""
+    rng = np.random.default_rng(0)
+    weights = rng.normal(0.0, 1.0, (3, 2)).astype(np.float32)
+    agent = TD3(3, 2, TD3Config(hidden=(32, 32), batch_size=64, bf16=bf16, buffer_size=5_000))
+    for _ in range(5_000):
+        obs = rng.uniform(-1.0, 1.0, 3).astype(np.float32)
+        action = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+        reward = -float(np.sum((action - np.tanh(obs @ weights)) ** 2))
+        agent.buffer.add(obs, action, reward, obs, True)
+    for _ in range(2_000):
+        agent.update()
+    test_obs = rng.uniform(-1.0, 1.0, (200, 3)).astype(np.float32)
+    learned = np.stack([agent.predict(o) for o in test_obs])
+    return learned, np.tanh(test_obs @ weights)
+
+
+def test_bf16_and_fp32_learn_the_same_on_a_small_problem():
+    fp32, best = learn_a_bandit(bf16=False)
+    bf16, _ = learn_a_bandit(bf16=True)
+    assert np.abs(fp32 - best).mean() < 0.1
+    assert np.abs(bf16 - best).mean() < 0.1
+    assert np.abs(bf16 - fp32).mean() < 0.1

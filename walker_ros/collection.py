@@ -1,0 +1,245 @@
+"""Experience for TD3: envs, exploration and episode bookkeeping, run in the learner's process
+(`InlineCollector`) or in a worker process beside it (`WorkerCollector`), so that one core
+steps the env while the other updates the networks.
+
+The worker is deterministic: each chunk of `n` steps is collected with the actor as it was
+when the chunk was asked for, and the learner adds the chunk to its buffer before it asks for
+the next, so a run is a function of its seed (the actor acts `n` updates late).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from walker_ros.command_history import HistoryObservation
+from walker_ros.perturbations import Conditions, PerturbedEnv
+from walker_ros.walker_env import FALL_REWARD, make_env
+
+Actor = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """A picklable recipe for the training env (what a worker process builds)."""
+
+    hardcore: bool = False
+    conditions: dict[str, str] = field(default_factory=dict)
+    command_history: int = 0
+
+    def __call__(self) -> gym.Env:
+        conditions = Conditions.parse(self.conditions)
+        env = (
+            make_env(self.hardcore)
+            if conditions.nominal
+            else PerturbedEnv(conditions, self.hardcore)
+        )
+        return HistoryObservation(env, self.command_history) if self.command_history else env
+
+
+@dataclass(frozen=True)
+class Exploration:
+    """How the collector picks actions: uniform at first, then the actor plus Gaussian noise."""
+
+    act_dim: int
+    noise: float = 0.1
+    random_steps: int = 10_000
+    curriculum_steps: int = 0
+    """PerturbedEnv-style envs widen their conditions from nominal over this many steps."""
+
+
+@dataclass
+class Chunk:
+    """Consecutive transitions, in the order they happened, and the episodes they ended."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_obs: np.ndarray
+    terminated: np.ndarray
+    outcomes: list[str]
+    """'fell', 'finished', 'time_limit' for a transition that ended its episode, else ''."""
+    episodes: list[dict] = field(default_factory=list)
+    """One {'episode', 'step', 'return', 'length', 'outcome'} per episode ended here."""
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+
+def step_outcome(terminated: bool, reward: float, info: dict) -> str:
+    """The env's own 'outcome' (RosWalkerEnv, PerturbedEnv) or the reward's reading of it."""
+    if info.get("outcome"):
+        return info["outcome"]
+    if not terminated:
+        return "time_limit"
+    return "fell" if reward == FALL_REWARD else "finished"
+
+
+def step_all(envs: Sequence[gym.Env], actions: list[np.ndarray]) -> list[tuple]:
+    """One step of every env. Envs with send/receive (RosWalkerEnv) get all commands first,
+    so sims in other processes step in parallel, as a vector env."""
+    if all(hasattr(env, "send") for env in envs):
+        for env, action in zip(envs, actions):
+            env.send(action)
+        return [env.receive() for env in envs]
+    return [env.step(action) for env, action in zip(envs, actions)]
+
+
+class Collector:
+    """Steps its envs in turn from global step `step` and episode `episode` on.
+
+    The first reset of env i uses seed + episode + i (a resumed run cannot restore an env's
+    RNG), later resets continue the env's own RNG; exploration noise comes from its own RNG,
+    seeded the same way."""
+
+    def __init__(
+        self, envs: Sequence[gym.Env], exploration: Exploration, seed: int, step: int, episode: int
+    ):
+        self.envs = list(envs)
+        self.exploration = exploration
+        self.step, self.episode = step, episode
+        self.rng = np.random.default_rng([seed, episode])
+        self.curriculum = [e.unwrapped for e in self.envs if hasattr(e.unwrapped, "set_difficulty")]
+        self._set_difficulty()
+        self.obs = [e.reset(seed=seed + episode + i)[0] for i, e in enumerate(self.envs)]
+        self.returns = [0.0] * len(self.envs)
+        self.lengths = [0] * len(self.envs)
+
+    def _set_difficulty(self) -> None:
+        steps = self.exploration.curriculum_steps
+        for env in self.curriculum if steps else ():
+            env.set_difficulty(min(1.0, self.step / steps))
+
+    def _action(self, actor: Actor | None, obs: np.ndarray) -> np.ndarray:
+        e = self.exploration
+        if self.step < e.random_steps:
+            return self.rng.uniform(-1.0, 1.0, e.act_dim).astype(np.float32)
+        noise = self.rng.normal(0.0, e.noise, e.act_dim)
+        return np.clip(actor(obs) + noise, -1.0, 1.0).astype(np.float32)
+
+    def collect(self, actor: Actor, n: int) -> Chunk:
+        """At least `n` transitions (whole rounds over the envs) acted by `actor` (at random
+        for the first `random_steps`)."""
+        rows: list[tuple] = []
+        episodes: list[dict] = []
+        while len(rows) < n:
+            self._set_difficulty()
+            actions = [self._action(actor, o) for o in self.obs]
+            for i, (next_obs, reward, terminated, truncated, info) in enumerate(
+                step_all(self.envs, actions)
+            ):
+                self.step += 1
+                self.returns[i] += float(reward)
+                self.lengths[i] += 1
+                done = terminated or truncated
+                outcome = step_outcome(terminated, float(reward), info) if done else ""
+                rows.append((self.obs[i], actions[i], float(reward), next_obs, terminated, outcome))
+                self.obs[i] = next_obs
+                if done:
+                    episodes.append(
+                        {
+                            "episode": self.episode,
+                            "step": self.step,
+                            "return": round(self.returns[i], 3),
+                            "length": self.lengths[i],
+                            "outcome": outcome,
+                        }
+                    )
+                    self.episode += 1
+                    self.obs[i], _ = self.envs[i].reset()
+                    self.returns[i], self.lengths[i] = 0.0, 0
+        obs, actions, rewards, next_obs, terminated, outcomes = zip(*rows)
+        return Chunk(
+            np.asarray(obs, dtype=np.float32),
+            np.asarray(actions, dtype=np.float32),
+            np.asarray(rewards, dtype=np.float32),
+            np.asarray(next_obs, dtype=np.float32),
+            np.asarray(terminated, dtype=bool),
+            list(outcomes),
+            episodes,
+        )
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+class InlineCollector:
+    """Collects in this process when asked for the result: the actor acts up to date."""
+
+    def __init__(self, envs: Sequence[gym.Env], exploration: Exploration, seed, step, episode):
+        self.collector = Collector(envs, exploration, seed, step, episode)
+        self._request: tuple[Actor, int] | None = None
+
+    def request(self, actor: Actor, n: int) -> None:
+        """`actor` acts when the result is asked for (pass one that follows the learner)."""
+        self._request = (actor, n)
+
+    def result(self) -> Chunk:
+        actor, n = self._request
+        return self.collector.collect(actor, n)
+
+    def close(self) -> None:
+        self.collector.close()
+
+
+def _work(connection, make: Callable[[], gym.Env], envs: int, *args) -> None:
+    """The worker process: answers ('collect', actor, n) with a Chunk until told to stop."""
+    collector = Collector([make() for _ in range(envs)], *args)
+    try:
+        while (message := connection.recv())[0] == "collect":
+            _, actor, n = message
+            connection.send(collector.collect(actor, n))
+    except (EOFError, KeyboardInterrupt):  # the learner is gone, or Ctrl-C reached the group
+        pass
+    finally:
+        collector.close()
+
+
+class WorkerCollector:
+    """Collects in a worker process while the learner updates: `request` sends it the actor
+    as it is now (evaluated at once, unlike InlineCollector) and returns at once."""
+
+    def __init__(self, make: Callable[[], gym.Env], envs: int, exploration, seed, step, episode):
+        context = multiprocessing.get_context("spawn")  # no fork of a process running DDS
+        self.connection, theirs = context.Pipe()
+        self.process = context.Process(
+            target=_work,
+            args=(theirs, make, envs, exploration, seed, step, episode),
+            name="walker_ros-collector",
+            daemon=True,
+        )
+        self.process.start()
+        theirs.close()
+        self.pending = False
+
+    def request(self, actor: Actor, n: int) -> None:
+        """Start collecting `n` steps with `actor` (picklable: a snapshot, e.g. NumpyActor)."""
+        self.connection.send(("collect", actor, n))
+        self.pending = True
+
+    def result(self) -> Chunk:
+        try:
+            chunk = self.connection.recv()
+        except EOFError:
+            self.process.join(timeout=1)
+            code = self.process.exitcode
+            raise RuntimeError(f"the collector process died (exit code {code})") from None
+        self.pending = False
+        return chunk
+
+    def close(self) -> None:
+        try:
+            if self.pending:
+                self.connection.recv()  # let it finish the chunk it is on
+            self.connection.send(("stop",))
+        except (EOFError, BrokenPipeError, OSError):
+            pass
+        self.process.join(timeout=10)
+        if self.process.is_alive():
+            self.process.kill()
+        self.connection.close()

@@ -1,0 +1,33 @@
+"""Named ways to train TD3, the trainer's `recipe` parameter: plain values (no torch), the
+settings that differ from TD3Config's defaults (the RL Zoo's values for BipedalWalker-v3).
+docs/models.md says why each was chosen and what it measured."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Recipe:
+    description: str
+    hidden: tuple[int, int]
+    """Hidden layer widths of the actor and both critics."""
+    batch_size: int
+    fall_reward: float
+    """Training-only reward for a fall instead of the env's -100 (-100: the env's own)."""
+
+
+RECIPES = {
+    "fast": Recipe(
+        "the default: classic with 128-128 nets (about 3x cheaper updates)",
+        hidden=(128, 128),
+        batch_size=100,
+        fall_reward=-10.0,
+    ),
+    "classic": Recipe(
+        "td3.pt's recipe: 400-300 nets and batch 100 (the TD3 authors' values)",
+        hidden=(400, 300),
+        batch_size=100,
+        fall_reward=-10.0,
+    ),
+}
