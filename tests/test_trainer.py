@@ -1,6 +1,7 @@
 """The trainer node: local and ROS experience, CSV logs, checkpoints, resume, progress."""
 
 import csv
+import json
 import threading
 
 import numpy as np
@@ -170,6 +171,31 @@ def test_bad_parameters_are_startup_errors(ros):
         ros.add(TrainerNode, parameter_overrides=params(algorithm="ppo"))
     with pytest.raises(StartupError, match="source"):
         ros.add(TrainerNode, parameter_overrides=params(source="cloud"))
+
+
+def test_the_recipe_gives_the_defaults_and_parameters_override_them(ros):
+    assert ros.add(TrainerNode).hidden == [128, 128]  # the fast recipe
+    classic = ros.add(TrainerNode, parameter_overrides=params(recipe="classic"))
+    assert (classic.hidden, classic.batch_size) == ([400, 300], 100)
+    mine = ros.add(TrainerNode, parameter_overrides=params(recipe="classic", hidden=[64, 32]))
+    assert mine.hidden == [64, 32]
+    for bad in (dict(recipe="sac"), dict(precision="fp16"), dict(hidden=[64])):
+        with pytest.raises(StartupError, match=next(iter(bad))):
+            ros.add(TrainerNode, parameter_overrides=params(**bad))
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_a_target_return_stops_the_run_once_a_check_confirms_it(ros, tmp_path, parallel):
+    out = tmp_path / "run"
+    overrides = tiny_td3(
+        out, total_steps=100_000, target_return=-1000.0, target_episodes=2, parallel=parallel
+    )
+    ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
+    solved = json.loads((out / "solved.json").read_text())
+    assert solved["step"] == 150 and solved["episodes"] == 2  # the first evaluation passed
+    assert solved["mean"] >= -1000.0
+    assert (out / "solved.pt").exists() and (out / "model.pt").exists()
+    assert int(load_tensors(out / "checkpoint.pt")["step"]) < 100_000
 
 
 def make_obs():

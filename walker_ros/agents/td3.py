@@ -116,7 +116,7 @@ class ReplayBuffer:
         i = self.pos
         self.obs[i] = torch.as_tensor(obs)
         self.actions[i] = torch.as_tensor(action)
-        self.rewards[i, 0] = reward
+        self.rewards[i, 0] = float(reward)
         self.next_obs[i] = torch.as_tensor(next_obs)
         self.terminated[i, 0] = float(terminated)
         self.pos = (self.pos + 1) % self.capacity

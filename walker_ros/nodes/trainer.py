@@ -84,8 +84,10 @@ class TrainerNode(Node):
             "command_history", 0, "the last N commands appended to the observation", minimum=0
         )
         self.hidden = declare_(
-            "hidden", list(recipe.hidden), "td3: hidden layer widths of every net"
+            "hidden", list(recipe.hidden), "td3: the two hidden layer widths of every net"
         )
+        if len(self.hidden) != 2 or min(self.hidden) < 1:
+            raise StartupError(f"hidden must be two positive widths, got {self.hidden}")
         self.precision = declare_(
             "precision", "auto", "td3: auto (bf16 where native), fp32 or bf16", choices=PRECISIONS
         )
@@ -96,7 +98,13 @@ class TrainerNode(Node):
             "sync_interval", 50, "td3 parallel: env steps per actor sync", minimum=1
         )
         self.target_return = declare_(
-            "target_return", 0.0, "td3: stop once a 100-episode check reaches it (0: off)"
+            "target_return", 0.0, "td3: stop once a target_episodes check reaches it (0: off)"
+        )
+        self.target_episodes = declare_(
+            "target_episodes",
+            100,
+            "td3: episodes of the check that confirms target_return",
+            minimum=1,
         )
         self.actor_lr = declare_(
             "actor_lr",
@@ -191,6 +199,7 @@ class TrainerNode(Node):
             collect_in_worker=self.parallel,
             sync_interval=self.sync_interval,
             target_return=self.target_return or None,
+            target_episodes=self.target_episodes,
         )
         agent_cfg = TD3Config(
             batch_size=self.batch_size,
