@@ -20,12 +20,21 @@ WALKER_ROS = Path(sys.executable).with_name("walker-ros")
 
 
 class Process:
-    """A `walker-ros ARGS...` subprocess; its output (stdout and stderr) is read on a thread."""
+    """A `walker-ros ARGS...` subprocess (or `program ARGS...`); its output (stdout and
+    stderr) is read on a thread."""
 
-    def __init__(self, args: list[str], domain_id: int, cwd: Path):
-        env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
+    def __init__(
+        self,
+        args: list[str],
+        domain_id: int,
+        cwd: Path,
+        *,
+        program: Path = WALKER_ROS,
+        env: dict | None = None,
+    ):
+        env = {**(os.environ if env is None else env), "ROS_DOMAIN_ID": str(domain_id)}
         self.proc = subprocess.Popen(
-            [str(WALKER_ROS), *args],
+            [str(program), *args],
             env=env,
             cwd=cwd,
             stdout=subprocess.PIPE,

@@ -6,11 +6,10 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
+from processes import Process
 
 from walker_ros.executables import EXECUTABLES
 
@@ -129,47 +128,13 @@ def test_installed_code_is_the_one_that_runs(colcon_install):
     assert Path(out.stdout.strip()).is_relative_to(colcon_install)
 
 
-class Output:
-    """Collects a process's output on a thread, so a test can wait for one line of it."""
-
-    def __init__(self, proc: subprocess.Popen):
-        self.lines: list[str] = []
-        self.thread = threading.Thread(target=self._read, args=(proc,), daemon=True)
-        self.thread.start()
-
-    def _read(self, proc):
-        for line in iter(proc.stdout.readline, ""):
-            self.lines.append(line)
-
-    def wait_for(self, text: str, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if any(text in line for line in self.lines):
-                return True
-            time.sleep(0.1)
-        return False
-
-    def __str__(self):
-        self.thread.join(timeout=5)
-        return "".join(self.lines)
-
-
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_installed_executables_start_and_stop_on_signals(colcon_install, sig):
     env = ros_env(colcon_install)
     lib = colcon_install / "walker_ros/lib/walker_ros"
     for exe in EXECUTABLES:
-        proc = subprocess.Popen(
-            [str(lib / exe)],
-            env=env,
-            cwd=colcon_install,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        output = Output(proc)
-        started = output.wait_for("ready", timeout=60)
-        assert started and proc.poll() is None, f"{exe}: {output}"
-        proc.send_signal(sig)
-        assert proc.wait(timeout=20) == 0, f"{exe}: {output}"
-        assert "Traceback" not in str(output)
+        process = Process([], 97, colcon_install, program=lib / exe, env=env)
+        started = process.wait_for("ready", timeout=60)
+        assert started and process.proc.poll() is None, f"{exe}: {process.output()}"
+        assert process.stop(sig) == 0, f"{exe}: {process.output()}"
+        assert "Traceback" not in process.output()

@@ -81,6 +81,8 @@ def test_an_integer_is_accepted_for_a_float(ros, tmp_path, kind, name, value):
         ("sim", "real_time_factor", 0.0, "parameter real_time_factor must be in [0.01, 1000.0]"),
         ("sim", "camera_every", -1, "parameter camera_every must be >= 0, got -1"),
         ("recorder", "topics", "scan", "parameter topics must be a list of strings"),
+        ("sim", "wait_for_subscribers", "recorder", "parameter wait_for_subscribers must be a"),
+        ("policy", "wait_for_subscribers", 3, "parameter wait_for_subscribers must be a list"),
         ("trainer", "episodes", 0, "parameter episodes must be >= 1, got 0"),
         ("policy", "seed", "x", "parameter seed must be an integer, got 'x'"),
     ],

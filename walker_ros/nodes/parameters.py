@@ -77,6 +77,23 @@ def declare(
     return value
 
 
+def declare_names(node: Node, name: str, description: str) -> list[str]:
+    """Declare a read-only list-of-strings parameter that is empty unless given (rclpy cannot
+    type an empty list, so the default is 'not set') and return its checked value."""
+    given = node.declare_parameter(name, None, ParameterDescriptor(dynamic_typing=True))
+    node.undeclare_parameter(name)
+    if given.type_ not in (Parameter.Type.NOT_SET, Parameter.Type.STRING_ARRAY):
+        raise StartupError(f"parameter {name} must be a list of strings, got {given.value!r}")
+    value = list(given.value or [])
+    node.declare_parameter(
+        name,
+        value or Parameter.Type.STRING_ARRAY,
+        ParameterDescriptor(description=description, read_only=True),
+        ignore_override=True,
+    )
+    return value
+
+
 def _checked(
     name: str,
     kind: Parameter.Type,

@@ -9,16 +9,14 @@ from typing import ClassVar
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.agents.errors import ModelError
 from walker_ros.models import default_model
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
-from walker_ros.nodes.parameters import declare
+from walker_ros.nodes.parameters import declare, declare_names
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
 from walker_ros.policies import Act, load_act
 from walker_ros.walker_env import DT
@@ -93,15 +91,12 @@ class PolicyNode(Node):
         self.commands = self.create_publisher(
             Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS
         )
-        audience = self.declare_parameter(
+        audience = declare_names(
+            self,
             "wait_for_subscribers",
-            Parameter.Type.STRING_ARRAY,
-            ParameterDescriptor(
-                description="nodes (a recorder) that must subscribe to the commands before "
-                "the first one is sent (the observation waits)",
-                read_only=True,
-            ),
-        ).value
+            "nodes (a recorder) that must subscribe to the commands before "
+            "the first one is sent (the observation waits)",
+        )
         self.audience = Audience(self, audience or [], [self.commands])
         self.waiting = bool(self.audience.names)
         self.held: tuple[int, cdr.SensorFrames] | None = None

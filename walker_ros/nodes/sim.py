@@ -7,7 +7,6 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -21,7 +20,7 @@ from visualization_msgs.msg import MarkerArray
 from walker_ros import cdr, contract, robot_model, visualization
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
 from walker_ros.nodes.conditions import declare_conditions
-from walker_ros.nodes.parameters import declare
+from walker_ros.nodes.parameters import declare, declare_names
 from walker_ros.nodes.spin import STEADY_CLOCK, run
 from walker_ros.perturbations import PerturbedWalker
 from walker_ros.walker_env import DT, Step
@@ -107,15 +106,12 @@ class SimNode(Node):
             True,
             "realtime: hold still until the first command arrives",
         )
-        audience = self.declare_parameter(
+        audience = declare_names(
+            self,
             "wait_for_subscribers",
-            Parameter.Type.STRING_ARRAY,
-            ParameterDescriptor(
-                description="nodes (a recorder) that must subscribe to every per-step topic "
-                "before the first observation is published",
-                read_only=True,
-            ),
-        ).value
+            "nodes (a recorder) that must subscribe to every per-step topic "
+            "before the first observation is published",
+        )
         self.conditions = declare_conditions(self)
 
         qos = contract.STEP_QOS
