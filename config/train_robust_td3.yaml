@@ -1,5 +1,5 @@
-# The robust TD3 recipe (docs/models.md, "td3_robust"): the nominal recipe (the trainer's
-# defaults) with the last two commands in the actor's input, trained under domain
+# The robust TD3 recipe (docs/models.md, "td3_robust"): the classic recipe (td3.pt's: 400-300
+# nets, batch 100) with the last two commands in the actor's input, trained under domain
 # randomization over the robustness suite's ranges, widened from nominal to full over the
 # first 400k steps (curriculum_steps). Noise ranges are 0..0.03 observation units per
 # sensor, in each message's units.
@@ -7,6 +7,7 @@
 trainer:
   ros__parameters:
     algorithm: td3
+    recipe: classic
     output: runs/td3_robust
     total_steps: 1000000
     seed: 0

@@ -63,3 +63,13 @@ def test_train_ros_yaml_starts_namespaced_sims_and_the_trainer(params_context):
     nodes.append(trainer)
     assert_parameters(trainer, file_parameters("train_ros.yaml", "trainer"))
     assert trainer.namespaces == ["/w1", "/w2"]
+
+
+@pytest.mark.parametrize("params_context", ["train_robust_td3.yaml"], indirect=True)
+def test_the_robust_recipe_file_starts_the_trainer_as_the_shipped_model_trained(params_context):
+    context, nodes = params_context
+    trainer = TrainerNode(context=context)
+    nodes.append(trainer)
+    assert (trainer.recipe, trainer.hidden, trainer.batch_size) == ("classic", [400, 300], 100)
+    assert (trainer.command_history, trainer.curriculum_steps) == (2, 400_000)
+    assert not trainer.conditions.nominal
