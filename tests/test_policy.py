@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import policy_node
@@ -73,3 +74,30 @@ def test_bad_budget_and_ambiguous_calls_are_refused(ros):
         ros.add(policy_node, np.tanh, parameter_overrides=[Parameter("latency_budget", value=0.0)])
     with pytest.raises(TypeError):
         policy_node(np.tanh, make_act=lambda node: np.tanh)
+
+
+def test_a_repeated_observation_is_answered_again_only_where_the_answer_may_be_lost(ros):
+    from std_msgs.msg import Float64MultiArray
+
+    from walker_ros import contract
+    from walker_ros.cdr import StepEncoder
+    from walker_ros.walker_env import WalkerSim
+
+    node = ros.add(policy_node, lambda obs: np.zeros(4, np.float32), name="repeats")
+    frames = StepEncoder().encode(WalkerSim().reset(seed=0).state, contract.stamp(1))
+    node.on_observation(1, frames)
+    node.on_observation(1, frames)  # nobody took the first answer: it may be lost
+    assert node.steps == 2
+
+    listener = ros.add(Node, "sim_stand_in")
+    listener.create_subscription(
+        Float64MultiArray, contract.COMMANDS, lambda _: None, contract.COMMAND_QOS
+    )
+    assert ros.spin_until(lambda: node.commands.get_subscription_count() == 1)
+    node.on_observation(2, frames)
+    node.on_observation(2, frames)  # a resend that crossed the answer: it is on its way
+    assert node.steps == 3
+    node.on_observation(2, frames)  # the next resend: the answer was lost after all
+    assert node.steps == 4
+    node.on_observation(3, frames)
+    assert node.steps == 5

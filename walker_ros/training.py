@@ -246,7 +246,7 @@ def train_td3(
     else:
         collector = InlineCollector(envs, exploration, cfg.seed, step, episode)
         chunk_steps = len(envs)
-    evaluator = _Evaluator(in_worker)
+    evaluator = _Evaluator(in_worker and cfg.eval_interval > 0)
     spans = dict(cfg.conditions)
     solved = (out / "solved.json").exists()
 

@@ -77,8 +77,6 @@ class PolicyNode(Node):
     `act` call takes longer than their product.
     """
 
-    REANSWER_AFTER = 0.5  # s; a repeated stamp older than this is a resend we must answer
-
     def __init__(self, name: str, make_act: Callable[[Node], Act], **kwargs):
         super().__init__(name, **kwargs)
         period_doc = "seconds between commands on the robot (the latency budget's base)"
@@ -115,7 +113,7 @@ class PolicyNode(Node):
         self.steps = 0
         self.inference_s = 0.0
         self.slowest_s = 0.0
-        self.last_stamp, self.last_answer_time = -1, 0.0
+        self.last_stamp, self.answer_matched, self.repeat_skipped = -1, False, False
         self.create_timer(10.0, self.log_inference_time, clock=STEADY_CLOCK)
         self.get_logger().info(f"{name} ready")
 
@@ -136,10 +134,16 @@ class PolicyNode(Node):
         if self.waiting:
             self.held = (t, frames)
             return
-        now = time.monotonic()
-        if t == self.last_stamp and now - self.last_answer_time < self.REANSWER_AFTER:
-            return  # a lockstep resend that crossed our answer: answering twice steps twice
-        self.last_stamp, self.last_answer_time = t, now
+        if t == self.last_stamp and self.answer_matched and not self.repeat_skipped:
+            # A lockstep resend that crossed our answer, which reliable delivery brings: a
+            # second answer would step twice. Only once: a repeat after that (the next resend)
+            # means the answer was lost after all, or a restarted sim began at this stamp.
+            self.repeat_skipped = True
+            return
+        self.last_stamp, self.repeat_skipped = t, False
+        # Reliable QoS delivers to every reader matched when it is sent (the sim's, once
+        # discovery has finished; before that, the answer may be lost and is sent again).
+        self.answer_matched = self.commands.get_subscription_count() > 0
         if self.reset_due and t != self.episode_end and self.reset_act is not None:
             self.reset_due = False  # a later stamp (or an earlier one: a restarted sim)
             self.reset_act()
