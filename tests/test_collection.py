@@ -14,7 +14,7 @@ from walker_ros.training import TrainConfig, train_td3
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
 
 
-def train(out, total_steps, should_stop=lambda: False, **extra):
+def train(out, total_steps, should_stop=lambda: False, on_episode=None, **extra):
     cfg = TrainConfig(
         total_steps=total_steps,
         out_dir=str(out),
@@ -23,15 +23,16 @@ def train(out, total_steps, should_stop=lambda: False, **extra):
         sync_interval=50,
         **extra,
     )
-    return train_td3(EnvSpec(), cfg, TINY, log=lambda _: None, should_stop=should_stop)
+    return train_td3(EnvSpec(), cfg, TINY, lambda _: None, on_episode, should_stop)
 
 
 def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
-    chunks = []
-    train(tmp_path, 3_000, should_stop=lambda: chunks.append(1) or len(chunks) >= 12)
+    ended = []  # stop once 5 episodes have ended, some way into the run
+    train(tmp_path, 3_000, should_stop=lambda: len(ended) >= 5, on_episode=ended.append)
     stopped = load_tensors(tmp_path / "checkpoint.pt")
     stopped_at, episodes_then = int(stopped["step"]), int(stopped["episode"])
-    assert stopped_at == 600  # 12 chunks of 50: the chunk in flight was kept, not lost
+    # A stop lands between chunks of 50; one still being collected is dropped, never counted.
+    assert 0 < stopped_at < 3_000 and stopped_at % 50 == 0
     assert not (tmp_path / "final.pt").exists()
 
     buffer = train(tmp_path, 3_000).buffer

@@ -9,7 +9,9 @@ the next, so a run is a function of its seed (the actor acts `n` updates late).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import signal
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -179,7 +181,7 @@ class InlineCollector:
         """`actor` acts when the result is asked for (pass one that follows the learner)."""
         self._request = (actor, n)
 
-    def result(self) -> Chunk:
+    def result(self, should_stop: Callable[[], bool] = lambda: False) -> Chunk:
         actor, n = self._request
         return self.collector.collect(actor, n)
 
@@ -189,6 +191,7 @@ class InlineCollector:
 
 def _work(connection, make: Callable[[], gym.Env], envs: int, *args) -> None:
     """The worker process: answers ('collect', actor, n) with a Chunk until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the learner stops
     collector = Collector([make() for _ in range(envs)], *args)
     try:
         while (message := connection.recv())[0] == "collect":
@@ -222,10 +225,16 @@ class WorkerCollector:
         self.connection.send(("collect", actor, n))
         self.pending = True
 
-    def result(self) -> Chunk:
+    def result(self, should_stop: Callable[[], bool] = lambda: False) -> Chunk | None:
+        """The chunk asked for; None when should_stop() turns true while waiting for it."""
         try:
+            while not self.connection.poll(0.05):
+                if should_stop():
+                    return None
             chunk = self.connection.recv()
         except EOFError:
+            if should_stop():  # a signal to the whole group ended the worker first
+                return None
             self.process.join(timeout=1)
             code = self.process.exitcode
             raise RuntimeError(f"the collector process died (exit code {code})") from None
@@ -233,13 +242,12 @@ class WorkerCollector:
         return chunk
 
     def close(self) -> None:
-        try:
-            if self.pending:
-                self.connection.recv()  # let it finish the chunk it is on
-            self.connection.send(("stop",))
-        except (EOFError, BrokenPipeError, OSError):
-            pass
-        self.process.join(timeout=10)
+        """Stop the worker; a chunk still being collected is dropped (it was never counted)."""
+        if not self.pending:
+            with contextlib.suppress(BrokenPipeError, OSError):
+                self.connection.send(("stop",))
+            self.process.join(timeout=2)
         if self.process.is_alive():
             self.process.kill()
+            self.process.join()
         self.connection.close()

@@ -7,6 +7,7 @@ import csv
 import dataclasses
 import json
 import multiprocessing
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -163,6 +164,7 @@ def _evaluate(act, episodes: int, seed: int, hardcore: bool, spans: dict) -> dic
 
 def _evaluate_requests(connection) -> None:
     """The evaluator process: answers each request with its summary until the pipe closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the learner stops it
     try:
         while True:
             connection.send(_evaluate(*connection.recv()))
@@ -307,7 +309,9 @@ def train_td3(
                 for name, value in agent.update().items():
                     losses[name].append(value)
                 updates_done += 1
-            chunk = collector.result()
+            chunk = collector.result(should_stop)
+            if chunk is None:  # a stop while the worker was still collecting
+                break
             before = step
             for obs, action, reward, next_obs, terminated, outcome in zip(
                 chunk.obs,
@@ -350,7 +354,7 @@ def train_td3(
                     "act": act,
                 }
                 evaluator.submit(job, act, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore, spans)
-            for job, summary in evaluator.ready():
+            for job, summary in [] if stopping else evaluator.ready():
                 on_evaluated(job, summary)
             if _crossed(before, step, cfg.checkpoint_interval):
                 save_checkpoint()
