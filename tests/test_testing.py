@@ -13,8 +13,8 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 import pytest
+from processes import Process
 from rclpy.node import Node
-from test_layout import Output
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "walker_heuristic"
@@ -107,19 +107,17 @@ def test_the_example_package_passes_its_own_tests(example_install):
 def test_the_example_executable_walks_the_sim(example_install, ros):
     """`ros2 run walker_heuristic heuristic_policy` in its own process, the sim in this one."""
     exe = example_install / "install" / EXAMPLE.name / "lib" / EXAMPLE.name / "heuristic_policy"
-    proc = subprocess.Popen(
-        [str(exe)],
+    process = Process(
+        [],
+        ros.domain_id,
+        example_install,
+        program=exe,
         env=example_env(example_install, ros.domain_id),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
     )
-    output = Output(proc)
     try:
-        assert output.wait_for("heuristic_policy ready", timeout=60), str(output)
+        assert process.wait_for("heuristic_policy ready", timeout=60), process.output()
         result = ros.run_episodes(None, 1, ros.add_sim(seed=0), timeout=120)
-        assert result.returns[0] > 250, str(output)  # seed 0's first walk: 304.7
+        assert result.returns[0] > 250, process.output()  # seed 0's first walk: 304.7
     finally:
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0, str(output)
-    assert "Traceback" not in str(output)
+        assert process.stop(signal.SIGINT) == 0, process.output()
+    assert "Traceback" not in process.output()
