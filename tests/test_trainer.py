@@ -194,7 +194,7 @@ def test_a_target_return_stops_the_run_once_a_check_confirms_it(ros, tmp_path, p
     solved = json.loads((out / "solved.json").read_text())
     assert solved["step"] == 150 and solved["episodes"] == 2  # the first evaluation passed
     assert solved["mean"] >= -1000.0
-    assert (out / "solved.pt").exists() and (out / "model.pt").exists()
+    assert (out / "model.pt").read_bytes() == (out / "solved.pt").read_bytes()
     assert int(load_tensors(out / "checkpoint.pt")["step"]) < 100_000
 
 

@@ -211,10 +211,12 @@ class TrainerNode(Node):
             train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)
         except ModelError as err:  # an unusable dataset file
             raise StartupError(str(err)) from None
-        best = out / "best.pt" if (out / "best.pt").exists() else out / "final.pt"
         model = out / "model.pt"
-        if best.exists():
-            shutil.copyfile(best, model)
+        # The confirmed snapshot, else the best evaluated one, else the last.
+        for chosen in (out / "solved.pt", out / "best.pt", out / "final.pt"):
+            if chosen.exists():
+                shutil.copyfile(chosen, model)
+                break
         return model
 
     def _train_tabular(self, env, out: Path, stopped: Callable[[], bool]) -> Path:
