@@ -14,7 +14,7 @@ from walker_ros.training import TrainConfig, train_td3
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
 
 
-def train(out, total_steps, should_stop=lambda: False, on_episode=None, **extra):
+def train(out, total_steps, should_stop=lambda: False, on_episode=None, spec=EnvSpec(), **extra):
     cfg = TrainConfig(
         total_steps=total_steps,
         out_dir=str(out),
@@ -23,7 +23,7 @@ def train(out, total_steps, should_stop=lambda: False, on_episode=None, **extra)
         sync_interval=50,
         **extra,
     )
-    return train_td3(EnvSpec(), cfg, TINY, lambda _: None, on_episode, should_stop)
+    return train_td3(spec, cfg, TINY, lambda _: None, on_episode, should_stop)
 
 
 def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
@@ -59,6 +59,18 @@ def test_worker_runs_are_a_function_of_their_seed(tmp_path):
     for mine, theirs in zip(first.actor.parameters(), second.actor.parameters()):
         assert torch.equal(mine, theirs)
     assert first.updates == second.updates == 600  # one per transition past learning_starts
+
+
+@pytest.mark.parametrize("collect_in_worker", [True, False])
+def test_an_actor_that_reads_its_commands_trains_in_either_mode(tmp_path, collect_in_worker):
+    spec = EnvSpec(command_history=2)
+    agent = train(tmp_path, 400, spec=spec, collect_in_worker=collect_in_worker)
+    assert agent.obs_dim == 24 + 2 * 4
+    # Each stored observation ends with the two commands stored before it, newest first.
+    actions = agent.buffer.actions[:400].numpy()
+    for i in range(2, 60):
+        np.testing.assert_array_equal(agent.buffer.obs[i, 24:28].numpy(), actions[i - 1])
+        np.testing.assert_array_equal(agent.buffer.obs[i, 28:32].numpy(), actions[i - 2])
 
 
 def test_the_run_record_says_which_precision_it_chose(tmp_path):

@@ -258,8 +258,15 @@ def train_td3(
         save_tensors({**state, "updates_done": updates_done}, checkpoint)
 
     def snapshot():
+        """The actor as it is now, acting on a plain env (it keeps its own command history)."""
         actor = NumpyActor(agent.actor)  # fast at batch size 1, and picklable
         return HistoryAct(actor, history) if history else actor
+
+    def request_chunk() -> None:
+        # The collector's envs already append the command history to the observation; inline,
+        # the live networks act.
+        actor = NumpyActor(agent.actor) if in_worker else agent.predict
+        collector.request(actor, min(chunk_steps, cfg.total_steps - step))
 
     def on_evaluated(job: dict, summary: dict) -> None:
         nonlocal best_mean, solved
@@ -296,12 +303,9 @@ def train_td3(
     losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
     # On a terminal only (disable=None): steps/s, elapsed, remaining, the last evaluation.
     bar = tqdm(total=cfg.total_steps, initial=step, unit="step", disable=None, file=sys.stderr)
-    live = agent.predict  # inline: acts with the networks as they are at each step
     try:
         if step < cfg.total_steps and not solved:
-            collector.request(
-                snapshot() if in_worker else live, min(chunk_steps, cfg.total_steps - step)
-            )
+            request_chunk()
         while step < cfg.total_steps and not solved:
             # One update per transition in the buffer past learning_starts; in the worker
             # mode these overlap the collection of the next chunk.
@@ -327,9 +331,7 @@ def train_td3(
             step += len(chunk)
             stopping = should_stop()
             if step < cfg.total_steps and not stopping:
-                collector.request(
-                    snapshot() if in_worker else live, min(chunk_steps, cfg.total_steps - step)
-                )
+                request_chunk()
             wall = time.perf_counter() - start_time
             for row in chunk.episodes:
                 row |= {
