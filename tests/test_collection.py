@@ -14,7 +14,7 @@ from walker_ros.training import TrainConfig, train_td3
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
 
 
-def train(out, total_steps, should_stop=lambda: False, on_episode=None, spec=EnvSpec(), **extra):
+def train(out, total_steps, should_stop=lambda: False, on_episode=None, spec=None, **extra):
     cfg = TrainConfig(
         total_steps=total_steps,
         out_dir=str(out),
@@ -23,7 +23,7 @@ def train(out, total_steps, should_stop=lambda: False, on_episode=None, spec=Env
         sync_interval=50,
         **extra,
     )
-    return train_td3(spec, cfg, TINY, lambda _: None, on_episode, should_stop)
+    return train_td3(spec or EnvSpec(), cfg, TINY, lambda _: None, on_episode, should_stop)
 
 
 def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):

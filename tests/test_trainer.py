@@ -6,6 +6,7 @@ import threading
 
 import numpy as np
 import pytest
+import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -64,6 +65,24 @@ def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
     assert int(state["step"]) == 450  # 150 more steps, not 450 from scratch
     assert int(state["episode"]) >= len(first)
     assert [r["step"] for r in rows(out / "evals.csv")] == ["150", "300", "450"]
+
+
+def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path):
+    out = tmp_path / "run"
+    trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, snapshot_interval=100))
+    trainer.train(lambda: False)
+    names = sorted(p.name for p in (out / "snapshots").iterdir())
+    steps = ("0000100", "0000200", "0000300")
+    assert names == [f"actor_{s}.pt" for s in steps] + [f"target_{s}.pt" for s in steps]
+    kept = {name: load_tensors(out / "snapshots" / name)["actor"] for name in names}
+
+    def same(a, b):
+        return all(torch.equal(kept[a][k], kept[b][k]) for k in kept[a])
+
+    assert not same("actor_0000100.pt", "actor_0000300.pt")  # each one the actor of its time
+    assert not same("actor_0000300.pt", "target_0000300.pt")  # the average lags (tau 0.005)
+    for name in names:
+        assert TD3.load_policy(out / "snapshots" / name).predict(make_obs()).shape == (4,)
 
 
 def test_stop_request_checkpoints_and_returns(ros, tmp_path):

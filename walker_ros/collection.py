@@ -9,9 +9,6 @@ the next, so a run is a function of its seed (the actor acts `n` updates late).
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing
-import signal
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -21,6 +18,7 @@ import numpy as np
 from walker_ros.command_history import HistoryObservation
 from walker_ros.perturbations import Conditions, PerturbedEnv
 from walker_ros.walker_env import FALL_REWARD, make_env
+from walker_ros.worker import Worker
 
 Actor = Callable[[np.ndarray], np.ndarray]
 
@@ -189,18 +187,18 @@ class InlineCollector:
         self.collector.close()
 
 
-def _work(connection, make: Callable[[], gym.Env], envs: int, *args) -> None:
-    """The worker process: answers ('collect', actor, n) with a Chunk until told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the learner stops
-    collector = Collector([make() for _ in range(envs)], *args)
-    try:
-        while (message := connection.recv())[0] == "collect":
-            _, actor, n = message
-            connection.send(collector.collect(actor, n))
-    except (EOFError, KeyboardInterrupt):  # the learner is gone, or Ctrl-C reached the group
-        pass
-    finally:
-        collector.close()
+class _CollectRequests:
+    """The worker process's side: answers (actor, n) with a Chunk."""
+
+    def __init__(self, make: Callable[[], gym.Env], envs: int, *args):
+        self.collector = Collector([make() for _ in range(envs)], *args)
+
+    def __call__(self, request: tuple[Actor, int]) -> Chunk:
+        actor, n = request
+        return self.collector.collect(actor, n)
+
+    def close(self) -> None:
+        self.collector.close()
 
 
 class WorkerCollector:
@@ -208,46 +206,29 @@ class WorkerCollector:
     as it is now (evaluated at once, unlike InlineCollector) and returns at once."""
 
     def __init__(self, make: Callable[[], gym.Env], envs: int, exploration, seed, step, episode):
-        context = multiprocessing.get_context("spawn")  # no fork of a process running DDS
-        self.connection, theirs = context.Pipe()
-        self.process = context.Process(
-            target=_work,
-            args=(theirs, make, envs, exploration, seed, step, episode),
-            name="walker_ros-collector",
-            daemon=True,
-        )
-        self.process.start()
-        theirs.close()
+        args = (make, envs, exploration, seed, step, episode)
+        self.worker = Worker("walker_ros-collector", _CollectRequests, *args)
         self.pending = False
 
     def request(self, actor: Actor, n: int) -> None:
         """Start collecting `n` steps with `actor` (picklable: a snapshot, e.g. NumpyActor)."""
-        self.connection.send(("collect", actor, n))
+        self.worker.send((actor, n))
         self.pending = True
 
     def result(self, should_stop: Callable[[], bool] = lambda: False) -> Chunk | None:
         """The chunk asked for; None when should_stop() turns true while waiting for it."""
+        while not self.worker.poll(0.05):
+            if should_stop():
+                return None
         try:
-            while not self.connection.poll(0.05):
-                if should_stop():
-                    return None
-            chunk = self.connection.recv()
-        except EOFError:
+            chunk = self.worker.receive()
+        except RuntimeError:
             if should_stop():  # a signal to the whole group ended the worker first
                 return None
-            self.process.join(timeout=1)
-            code = self.process.exitcode
-            raise RuntimeError(f"the collector process died (exit code {code})") from None
+            raise
         self.pending = False
         return chunk
 
     def close(self) -> None:
         """Stop the worker; a chunk still being collected is dropped (it was never counted)."""
-        if not self.pending:
-            with contextlib.suppress(BrokenPipeError, OSError):
-                self.connection.send(("stop",))
-            self.process.join(timeout=2)
-        if self.process.is_alive():
-            self.process.kill()
-            self.process.join()
-        self.connection.close()
+        self.worker.close(grace_s=0.0 if self.pending else 2.0)

@@ -6,8 +6,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import multiprocessing
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -27,6 +25,7 @@ from walker_ros.evaluation import evaluate
 from walker_ros.hardware import choose_precision, cpu_name, precision_reason
 from walker_ros.perturbations import Conditions
 from walker_ros.walker_env import FALL_REWARD
+from walker_ros.worker import Worker
 
 EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
 EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
@@ -44,6 +43,9 @@ class TrainConfig:
     """Folder for episodes.csv, evals.csv, checkpoint.pt, best.pt, final.pt (and solved.*)."""
     checkpoint_interval: int = 25_000
     """Steps between full checkpoints (learner, optimisers, replay buffer, RNGs)."""
+    snapshot_interval: int = 0
+    """Steps between snapshots kept for model selection: snapshots/actor_N.pt and
+    snapshots/target_N.pt (the Polyak-averaged actor), policy files like best.pt; 0: none."""
     eval_interval: int = 10_000
     """Steps between deterministic evaluations; 0 disables them."""
     eval_episodes: int = 10
@@ -125,36 +127,26 @@ class _Evaluator:
     def __init__(self, in_worker: bool):
         self.pending: list[dict] = []
         self.done: list[tuple[dict, dict]] = []
-        self.process = None
-        if in_worker:
-            context = multiprocessing.get_context("spawn")
-            self.connection, theirs = context.Pipe()
-            self.process = context.Process(
-                target=_evaluate_requests, args=(theirs,), name="walker_ros-evaluator", daemon=True
-            )
-            self.process.start()
-            theirs.close()
+        self.worker = Worker("walker_ros-evaluator", _EvaluateRequests) if in_worker else None
 
     def submit(self, job: dict, act, episodes: int, seed: int, hardcore: bool, spans) -> None:
         """Evaluate `act` (picklable) for `episodes` from `seed`; `job` comes back with it."""
-        if self.process is None:
+        if self.worker is None:
             self.done.append((job, _evaluate(act, episodes, seed, hardcore, spans)))
         else:
-            self.connection.send((act, episodes, seed, hardcore, spans))
+            self.worker.send((act, episodes, seed, hardcore, spans))
             self.pending.append(job)
 
     def ready(self, wait: bool = False) -> list[tuple[dict, dict]]:
         """The evaluations finished since the last call (all of them with `wait`)."""
-        while self.pending and (wait or self.connection.poll()):
-            self.done.append((self.pending.pop(0), self.connection.recv()))
+        while self.pending and (wait or self.worker.poll()):
+            self.done.append((self.pending.pop(0), self.worker.receive()))
         done, self.done = self.done, []
         return done
 
     def close(self) -> None:
-        if self.process is not None:
-            self.process.kill()  # an evaluation in progress is not worth waiting for
-            self.process.join()
-            self.connection.close()
+        if self.worker is not None:
+            self.worker.close()  # an evaluation in progress is not worth waiting for
 
 
 def _evaluate(act, episodes: int, seed: int, hardcore: bool, spans: dict) -> dict:
@@ -162,14 +154,11 @@ def _evaluate(act, episodes: int, seed: int, hardcore: bool, spans: dict) -> dic
     return evaluate(act, episodes, seed, hardcore, conditions=conditions).summary()
 
 
-def _evaluate_requests(connection) -> None:
-    """The evaluator process: answers each request with its summary until the pipe closes."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the learner stops it
-    try:
-        while True:
-            connection.send(_evaluate(*connection.recv()))
-    except (EOFError, KeyboardInterrupt):
-        pass
+class _EvaluateRequests:
+    """The evaluator process's side: answers each request with its summary."""
+
+    def __call__(self, request: tuple) -> dict:
+        return _evaluate(*request)
 
 
 def _crossed(before: int, after: int, interval: int) -> bool:
@@ -360,6 +349,11 @@ def train_td3(
                 on_evaluated(job, summary)
             if _crossed(before, step, cfg.checkpoint_interval):
                 save_checkpoint()
+            if _crossed(before, step, cfg.snapshot_interval):
+                (out / "snapshots").mkdir(exist_ok=True)
+                save_tensors(agent.policy_state(), out / f"snapshots/actor_{step:07d}.pt")
+                target = agent.policy_state(target=True)
+                save_tensors(target, out / f"snapshots/target_{step:07d}.pt")
             if stopping:
                 break
         if step >= cfg.total_steps:

@@ -223,14 +223,15 @@ class TD3:
 
     # Persistence: tensors only, loaded with weights_only=True (nothing is unpickled).
 
-    def policy_state(self) -> dict:
-        """What deployment needs: the actor and the settings that shape it."""
+    def policy_state(self, target: bool = False) -> dict:
+        """What deployment needs: the actor (or with `target` its Polyak average) and the
+        settings that shape it."""
         return {
             "format": "walker_ros.td3/1",
             "config": json.dumps(dataclasses.asdict(self.config)),
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
-            "actor": self.actor.state_dict(),
+            "actor": (self.actor_target if target else self.actor).state_dict(),
         }
 
     def training_state(self) -> dict:

@@ -46,6 +46,12 @@ class TrainerNode(Node):
         self.checkpoint_interval = declare_(
             "checkpoint_interval", 20_000, "td3: env steps between checkpoints", minimum=1
         )
+        self.snapshot_interval = declare_(
+            "snapshot_interval",
+            0,
+            "td3: env steps between kept actor snapshots (OUTPUT/snapshots); 0: none",
+            minimum=0,
+        )
         self.eval_interval = declare_(
             "eval_interval", 20_000, "td3: env steps between evaluations; 0: none", minimum=0
         )
@@ -187,6 +193,7 @@ class TrainerNode(Node):
             seed=self.seed,
             out_dir=str(out),
             checkpoint_interval=self.checkpoint_interval,
+            snapshot_interval=self.snapshot_interval,
             eval_interval=self.eval_interval,
             eval_episodes=self.eval_episodes,
             fall_reward=None if self.fall_reward == FALL_REWARD else self.fall_reward,

@@ -1,0 +1,66 @@
+"""Choose a robust TD3 among a run's snapshots, by the rule in docs/models.md: every snapshot
+runs the suite's target rows (nominal, the middle levels, combined) for a few episodes on a
+selection seed; the lowest mean fall rate over the middle levels wins, then the highest worst
+middle-level mean. Prints one CSV line per snapshot and the choice. Not a test.
+
+Usage: python tools/select_robust.py RUN/snapshots [--episodes 10] [--seed 2000000]
+       [--from-step 0] [--jobs 2] > selection.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from walker_ros.robustness import run_suite, target_rows
+
+FIELDS = ("step", "actor", "nominal", "middle_mean", "middle_min", "middle_fall_rate", "combined")
+SNAPSHOT = re.compile(r"(?P<actor>actor|target)_(?P<step>\d+)\.pt")
+
+
+def score(path: Path, episodes: int, seed: int, jobs: int) -> dict:
+    rows = run_suite("td3", str(path), episodes, seed, jobs, rows=target_rows())
+    middle = [r for r in rows if r["middle"]]
+    by_condition = {r["condition"]: r for r in rows}
+    match = SNAPSHOT.fullmatch(path.name)
+    return {
+        "step": int(match["step"]),
+        "actor": match["actor"],
+        "nominal": round(by_condition["nominal"]["mean"], 1),
+        "middle_mean": round(sum(r["mean"] for r in middle) / len(middle), 1),
+        "middle_min": round(min(r["mean"] for r in middle), 1),
+        "middle_fall_rate": round(sum(r["fall_rate"] for r in middle) / len(middle), 3),
+        "combined": round(by_condition["combined"]["mean"], 1),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("snapshots", type=Path, help="folder of actor_N.pt / target_N.pt")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=2_000_000)
+    parser.add_argument("--from-step", type=int, default=0, help="skip earlier snapshots")
+    parser.add_argument("--jobs", type=int, default=2, help="processes (rows at once)")
+    args = parser.parse_args()
+    paths = sorted(
+        p
+        for p in args.snapshots.iterdir()
+        if (m := SNAPSHOT.fullmatch(p.name)) and int(m["step"]) >= args.from_step
+    )
+    if not paths:
+        print(f"error: no actor_N.pt or target_N.pt in {args.snapshots}", file=sys.stderr)
+        return 2
+    print(",".join(FIELDS), flush=True)
+    scores = []
+    for path in paths:
+        scores.append(score(path, args.episodes, args.seed, args.jobs))
+        print(",".join(str(scores[-1][f]) for f in FIELDS), flush=True)
+    best = min(scores, key=lambda s: (s["middle_fall_rate"], -s["middle_min"]))
+    print(f"# chosen: {best['actor']} at step {best['step']}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
