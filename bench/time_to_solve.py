@@ -4,9 +4,10 @@ today's baseline and Stable-Baselines3 measured in the same run. Not a test.
 
 For each seed it reports the wall time and env steps of the snapshot that passed the check
 (the check runs beside the training, in the evaluator process) and their ratio to the
-baseline: the classic recipe's env steps/s, measured here, times the 340,000 steps td3.pt
-needed. The anchor is SB3's TD3 with the RL Zoo settings: its env steps/s here times the
-Zoo's ~743k steps to a rolling 300. Draws return against wall time for every seed.
+baseline: the classic recipe's env steps/s (bench/recipe_speed.py's measurement, run here)
+times the 340,000 steps td3.pt needed. The anchor is SB3's TD3 with the RL Zoo settings: its
+env steps/s here times the Zoo's ~743k steps to a rolling 300. Draws return against wall
+time for every seed.
 
 Usage: python bench/time_to_solve.py [--seeds 0 1 2] [--recipe fast] [--max-steps 600000]
            [--out runs/time_to_solve] [--plot docs/time_to_solve.png] [--json FILE]
@@ -25,10 +26,11 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
+from recipe_speed import steps_per_s
 from td3_speed import stable_baselines3
 
-from walker_ros.agents.td3 import TD3, TD3Config
-from walker_ros.collection import Collector, EnvSpec, Exploration
+from walker_ros.agents.td3 import TD3Config
+from walker_ros.collection import EnvSpec
 from walker_ros.hardware import choose_precision, cpu_name, precision_reason
 from walker_ros.recipes import RECIPES
 from walker_ros.training import TrainConfig, train_td3
@@ -36,27 +38,6 @@ from walker_ros.training import TrainConfig, train_td3
 CLASSIC_STEPS_TO_SOLVE = 340_000  # td3.pt (docs/models.md)
 ZOO_STEPS_TO_300 = 743_000  # RL Zoo TD3, BipedalWalker-v3 (facts: rolling 100-episode mean)
 GOAL, MOONSHOT = 0.37, 0.2
-
-
-def classic_steps_per_s(steps: int = 1_500, warmup: int = 300) -> float:
-    """Env steps/s of the classic recipe as td3.pt trained (one process, one thread, fp32,
-    400-300 nets, batch 100, one update per step), while learning, evaluations aside."""
-    recipe = RECIPES["classic"]
-    cfg = TD3Config(hidden=recipe.hidden, batch_size=recipe.batch_size, learning_starts=0)
-    agent = TD3(24, 4, cfg, seed=0)
-    collector = Collector([EnvSpec()()], Exploration(4, random_steps=10_000), 0, 0, 0)
-    chunk = collector.collect(agent.predict, 10_000)  # a buffer to sample from
-    for row in zip(chunk.obs, chunk.actions, chunk.rewards, chunk.next_obs, chunk.terminated):
-        agent.buffer.add(*row)
-    for step in range(warmup + steps):
-        if step == warmup:
-            start = time.perf_counter()
-        chunk = collector.collect(agent.predict, 1)
-        agent.buffer.add(
-            chunk.obs[0], chunk.actions[0], chunk.rewards[0], chunk.next_obs[0], chunk.terminated[0]
-        )
-        agent.update()
-    return steps / (time.perf_counter() - start)
 
 
 def read_evals(folder: Path) -> list[dict]:
@@ -126,7 +107,8 @@ def main() -> int:
     precision = choose_precision("auto")
     print(f"CPU: {cpu_name()}; precision {precision} ({precision_reason(precision)})")
 
-    classic = classic_steps_per_s()
+    # the classic recipe as td3.pt trained: one process, one thread, fp32, 400-300, batch 100
+    classic = steps_per_s("classic", "fp32", in_worker=False, steps=3_000)
     baseline_s = CLASSIC_STEPS_TO_SOLVE / classic
     print(f"classic recipe: {classic:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
     sb3 = None
