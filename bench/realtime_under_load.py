@@ -1,6 +1,7 @@
 """Falls over ROS when the policy's answers come late: `sim` (realtime, x4) and `td3_policy`
 in their own processes while busy processes compete for the cores, once per model, in the
-same run. Prints each model's fall rate and mean return over the episodes. Not a test.
+same run. Prints each model's fall rate and mean return over the episodes, and how often the
+sim stepped with no new command (the episode message's late_steps). Not a test.
 
 Usage: python bench/realtime_under_load.py [--busy 8] [--episodes 20] [--models nominal robust]
 """
@@ -88,9 +89,13 @@ def main() -> int:
             name = "" if model == "nominal" else model  # "": the shipped default
             episodes = run_model(name, args.episodes, args.seed, args.rate)
             falls = sum(e.outcome == "fell" for e in episodes)
-            mean = sum(e.episode_return for e in episodes) / max(len(episodes), 1)
+            n = max(len(episodes), 1)
+            mean = sum(e.episode_return for e in episodes) / n
+            late = sum(e.late_steps for e in episodes) / max(sum(e.steps for e in episodes), 1)
+            longest = max((e.longest_late for e in episodes), default=0)
             print(
-                f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f}",
+                f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f}; "
+                f"no new command for {late:.1%} of steps, at most {longest} in a row",
                 flush=True,
             )
     finally:

@@ -81,7 +81,7 @@ def test_episode_message_round_trip():
     msg = contract.episode_message(summary, contract.stamp(10))
     assert contract.episode_summary(msg) == summary
     perturbed = contract.EpisodeSummary(
-        4, 42, 800, 3.5, "fell", {"command_delay": 1.0, "motor_strength": 0.8123456789}
+        4, 42, 800, 3.5, "fell", {"command_delay": 1.0, "motor_strength": 0.8123456789}, 17, 5
     )
     assert contract.episode_summary(contract.episode_message(perturbed, contract.stamp(3))) == (
         perturbed

@@ -11,6 +11,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -258,6 +259,24 @@ def test_realtime_holds_still_until_the_first_command(ros):
     assert sim.physics_steps == 1 and not listener.rewards
     commander(ros).publish(Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0]))
     assert ros.spin_until(lambda: len(listener.rewards) > 10)  # then it runs at its rate
+
+
+def test_realtime_episodes_count_the_steps_no_new_command_arrived_for(ros):
+    sim = ros.add(SimNode, parameter_overrides=realtime())
+    listener = ros.add(Listener)
+    # Until its first command the sim steps nothing (wait_for_command), so spinning is safe.
+    assert ros.spin_until(lambda: sim.episode_pub.get_subscription_count() > 0)
+    # Then the callbacks are called by hand, in an order that no timing decides.
+    command = serialize_message(Float64MultiArray(data=[10.0, 0.0, 0.0, 0.0]))
+    for arrives in (True, False, False, False, True, False, True, True):
+        if arrives:
+            sim.on_command(command)
+        sim.on_tick()
+    sim.reset_episode()  # ends the episode: its summary has the counts
+    assert ros.spin_until(lambda: listener.episodes)
+    summary = listener.episodes[0]
+    assert (summary.outcome, summary.steps) == ("reset", 8)
+    assert (summary.late_steps, summary.longest_late) == (4, 3)
 
 
 @pytest.mark.parametrize(

@@ -336,6 +336,10 @@ class EpisodeSummary:
     episode_return: float
     outcome: str
     conditions: dict[str, float] = field(default_factory=dict)  # those not nominal
+    # Realtime: physics steps no new command had arrived for (the motors held the last one),
+    # and the longest run of them; lockstep: 0.
+    late_steps: int = 0
+    longest_late: int = 0
 
 
 def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
@@ -348,6 +352,8 @@ def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
         KeyValue(key="steps", value=str(summary.steps)),
         KeyValue(key="return", value=repr(summary.episode_return)),
         KeyValue(key="outcome", value=summary.outcome),
+        KeyValue(key="late_steps", value=str(summary.late_steps)),
+        KeyValue(key="longest_late", value=str(summary.longest_late)),
     ]
     status.values += [
         KeyValue(key=CONDITION_KEY + name, value=repr(value))
@@ -372,4 +378,6 @@ def episode_summary(msg: DiagnosticArray) -> EpisodeSummary:
             for k, v in values.items()
             if k.startswith(CONDITION_KEY)
         },
+        late_steps=int(values.get("late_steps", 0)),  # bags from before they existed: 0
+        longest_late=int(values.get("longest_late", 0)),
     )

@@ -159,6 +159,7 @@ class SimNode(Node):
             self.reset_episode()
 
         self.last_command_time = -np.inf
+        self.command_arrived = False
         # Steady clock: with use_sim_time the sim must not pace itself by its own /clock.
         if self.mode == "realtime":
             self.tick_timer = self.create_timer(
@@ -197,6 +198,7 @@ class SimNode(Node):
         step = self.sim.reset(seed=seed if reseed else None)
         self.episode_index += 1
         self.episode_return = 0.0
+        self.late_steps = self.late_run = self.longest_late = 0
         self.episode_over = False
         self.advance_clock()
         self.publish_step(step, with_reward=False)
@@ -209,6 +211,8 @@ class SimNode(Node):
             self.episode_return,
             outcome,
             self.sim.in_force(),
+            self.late_steps,
+            self.longest_late,
         )
         self.episode_pub.publish(contract.episode_message(summary, self.stamp))
 
@@ -220,8 +224,16 @@ class SimNode(Node):
 
     def tick_step(self) -> None:
         """Realtime: one physics step with the command the motors hold."""
-        if not self.episode_over:
-            self.end_step(self.sim.physics_step(), 1)
+        if self.episode_over:
+            return
+        if self.command_arrived:
+            self.late_run = 0
+        else:
+            self.late_steps += 1
+            self.late_run += 1
+            self.longest_late = max(self.longest_late, self.late_run)
+        self.command_arrived = False
+        self.end_step(self.sim.physics_step(), 1)
 
     def end_step(self, step: Step, physics_steps: int) -> None:
         self.episode_return += step.reward
@@ -326,8 +338,10 @@ class SimNode(Node):
                     "episode over and auto_reset is off: call the reset service",
                     throttle_duration_sec=5.0,
                 )
-        elif self.sim.receive(action):  # False: the command was lost (perturb.command_drop)
-            self.last_command_time = time.monotonic()
+        else:
+            self.command_arrived = True  # in time for the next step, lost or not
+            if self.sim.receive(action):  # False: the command was lost (perturb.command_drop)
+                self.last_command_time = time.monotonic()
 
     def on_tick(self) -> None:
         """Realtime: one physics step; before the first command (wait_for_command) the walker
