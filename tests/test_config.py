@@ -1,6 +1,7 @@
 """The shipped parameter files (config/) start the nodes they name, through `--params-file`
 as `ros2 run` and launch pass them."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -8,6 +9,9 @@ import rclpy
 import yaml
 from rclpy.parameter import Parameter
 
+from walker_ros.agents.td3 import TD3
+from walker_ros.contract import ACT_DIM, OBS_DIM
+from walker_ros.models import model_path
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.trainer import TrainerNode
@@ -70,6 +74,12 @@ def test_the_robust_recipe_file_starts_the_trainer_as_the_shipped_model_trained(
     context, nodes = params_context
     trainer = TrainerNode(context=context)
     nodes.append(trainer)
-    assert (trainer.recipe, trainer.hidden, trainer.batch_size) == ("classic", [400, 300], 100)
-    assert (trainer.command_history, trainer.curriculum_steps) == (2, 400_000)
-    assert not trainer.conditions.nominal
+    record = json.loads((CONFIG.parent / "docs/td3_robust_run/config.json").read_text())
+    assert trainer.hidden == record["td3"]["hidden"]
+    assert trainer.batch_size == record["td3"]["batch_size"]
+    assert trainer.curriculum_steps == record["train"]["curriculum_steps"]
+    spans = {name: str(span) for name, span in trainer.conditions.spans.items()}
+    assert spans == record["train"]["conditions"]
+    shipped = TD3.load_policy(model_path("td3", "robust"))
+    assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
+    assert [shipped.actor.fc1.out_features, shipped.actor.fc2.out_features] == trainer.hidden
