@@ -15,6 +15,7 @@ trainer:
     curriculum_steps: 400000
     learning_starts: 10000
     checkpoint_interval: 20000
+    snapshot_interval: 20000  # kept for tools/select_robust.py
     eval_interval: 20000
     eval_episodes: 10
     perturb:
