@@ -2,27 +2,25 @@
 precision choice: nothing lost or duplicated across a stop and resume, runs reproducible,
 bf16 and fp32 learn the same."""
 
+import csv
+
 import numpy as np
 import pytest
 import torch
 
 from walker_ros.agents.td3 import TD3, TD3Config, load_tensors
 from walker_ros.collection import EnvSpec
+from walker_ros.evaluation import evaluate
 from walker_ros.hardware import choose_precision
+from walker_ros.policies import load_act
 from walker_ros.training import TrainConfig, train_td3
 
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
 
 
 def train(out, total_steps, should_stop=lambda: False, on_episode=None, spec=None, **extra):
-    cfg = TrainConfig(
-        total_steps=total_steps,
-        out_dir=str(out),
-        eval_interval=0,
-        checkpoint_interval=10_000,
-        sync_interval=50,
-        **extra,
-    )
+    settings = dict(eval_interval=0, checkpoint_interval=10_000, sync_interval=50)
+    cfg = TrainConfig(total_steps=total_steps, out_dir=str(out), **settings | extra)
     return train_td3(spec or EnvSpec(), cfg, TINY, lambda _: None, on_episode, should_stop)
 
 
@@ -71,6 +69,16 @@ def test_an_actor_that_reads_its_commands_trains_in_either_mode(tmp_path, collec
     for i in range(2, 60):
         np.testing.assert_array_equal(agent.buffer.obs[i, 24:28].numpy(), actions[i - 1])
         np.testing.assert_array_equal(agent.buffer.obs[i, 28:32].numpy(), actions[i - 2])
+
+
+def test_best_pt_is_the_actor_that_was_evaluated(tmp_path):
+    # The evaluations run in their own process while the learner goes on updating.
+    train(tmp_path, 1_200, eval_interval=200, eval_episodes=1)
+    with open(tmp_path / "evals.csv", newline="") as f:
+        evals = [float(row["mean"]) for row in csv.DictReader(f)]
+    assert len(evals) == 6
+    best = evaluate(load_act("td3", tmp_path / "best.pt"), 1, TrainConfig().eval_seed)
+    assert round(best.summary()["mean"], 3) == max(evals)
 
 
 def test_the_run_record_says_which_precision_it_chose(tmp_path):

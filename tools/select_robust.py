@@ -21,7 +21,12 @@ SNAPSHOT = re.compile(r"(?P<actor>actor|target)_(?P<step>\d+)\.pt")
 
 
 def score(path: Path, episodes: int, seed: int, jobs: int) -> dict:
-    rows = run_suite("td3", str(path), episodes, seed, jobs, rows=target_rows())
+    """One snapshot's CSV fields from the suite's target rows."""
+    return summarize(path, run_suite("td3", str(path), episodes, seed, jobs, rows=target_rows()))
+
+
+def summarize(path: Path, rows: list[dict]) -> dict:
+    """The CSV fields of the snapshot at `path` from its `run_suite` rows."""
     middle = [r for r in rows if r["middle"]]
     by_condition = {r["condition"]: r for r in rows}
     match = SNAPSHOT.fullmatch(path.name)
@@ -36,14 +41,19 @@ def score(path: Path, episodes: int, seed: int, jobs: int) -> dict:
     }
 
 
-def main() -> int:
+def choose(scores: list[dict]) -> dict:
+    """The rule: the lowest mean middle-level fall rate, then the highest worst middle mean."""
+    return min(scores, key=lambda s: (s["middle_fall_rate"], -s["middle_min"]))
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("snapshots", type=Path, help="folder of actor_N.pt / target_N.pt")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=2_000_000)
     parser.add_argument("--from-step", type=int, default=0, help="skip earlier snapshots")
     parser.add_argument("--jobs", type=int, default=2, help="processes (rows at once)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     paths = sorted(
         p
         for p in args.snapshots.iterdir()
@@ -57,7 +67,7 @@ def main() -> int:
     for path in paths:
         scores.append(score(path, args.episodes, args.seed, args.jobs))
         print(",".join(str(scores[-1][f]) for f in FIELDS), flush=True)
-    best = min(scores, key=lambda s: (s["middle_fall_rate"], -s["middle_min"]))
+    best = choose(scores)
     print(f"# chosen: {best['actor']} at step {best['step']}", file=sys.stderr)
     return 0
 

@@ -224,14 +224,15 @@ class TD3:
     # Persistence: tensors only, loaded with weights_only=True (nothing is unpickled).
 
     def policy_state(self, target: bool = False) -> dict:
-        """What deployment needs: the actor (or with `target` its Polyak average) and the
-        settings that shape it."""
+        """What deployment needs: the actor (or with `target` its Polyak average) as it is
+        now, a copy that later updates leave alone, and the settings that shape it."""
+        actor = self.actor_target if target else self.actor
         return {
             "format": "walker_ros.td3/1",
             "config": json.dumps(dataclasses.asdict(self.config)),
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
-            "actor": (self.actor_target if target else self.actor).state_dict(),
+            "actor": {name: t.clone() for name, t in actor.state_dict().items()},
         }
 
     def training_state(self) -> dict:

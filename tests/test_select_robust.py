@@ -1,0 +1,71 @@
+"""tools/select_robust.py: the selection rule of docs/models.md ranks snapshots as it says."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "select_robust.py"
+
+
+@pytest.fixture
+def select_robust():
+    spec = importlib.util.spec_from_file_location("select_robust", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def suite_rows(nominal_fall, middle, combined=280.0):
+    """run_suite's rows: nominal, then (mean, fall rate) per middle level, then combined."""
+    rows = [{"condition": "nominal", "middle": False, "mean": 300.0, "fall_rate": nominal_fall}]
+    rows += [
+        {"condition": f"level {i}", "middle": True, "mean": mean, "fall_rate": falls}
+        for i, (mean, falls) in enumerate(middle)
+    ]
+    return [*rows, {"condition": "combined", "middle": False, "mean": combined, "fall_rate": 0.0}]
+
+
+ROWS = {
+    # Tied on the middle fall rate (0.05) with target_0020000; its worst middle level is lower.
+    # Counting the nominal row as a middle level would make it the choice.
+    "actor_0020000.pt": suite_rows(0.0, [(250.0, 0.1), (290.0, 0.0)]),
+    "target_0020000.pt": suite_rows(1.0, [(290.0, 0.0), (260.0, 0.1)], combined=270.0),
+    # Walks best on average and falls most.
+    "actor_0040000.pt": suite_rows(0.0, [(300.0, 0.2), (300.0, 0.2)]),
+    # Before --from-step: never scored.
+    "actor_0010000.pt": suite_rows(0.0, [(300.0, 0.0), (300.0, 0.0)]),
+}
+
+
+def test_the_lowest_middle_fall_rate_wins_then_the_best_worst_level(
+    select_robust, monkeypatch, tmp_path, capsys
+):
+    for name in [*ROWS, "checkpoint.pt", "actor_final.pt"]:
+        (tmp_path / name).touch()
+    scored = []
+
+    def run_suite(policy, model, episodes, seed, jobs, rows):
+        assert (policy, episodes, seed) == ("td3", 3, 7)
+        assert rows == select_robust.target_rows()
+        scored.append(Path(model).name)
+        return ROWS[Path(model).name]
+
+    monkeypatch.setattr(select_robust, "run_suite", run_suite)
+    args = [str(tmp_path), "--episodes", "3", "--seed", "7", "--from-step", "15000"]
+    assert select_robust.main(args) == 0
+    out, err = capsys.readouterr()
+    assert scored == ["actor_0020000.pt", "actor_0040000.pt", "target_0020000.pt"]
+    assert out.splitlines() == [
+        "step,actor,nominal,middle_mean,middle_min,middle_fall_rate,combined",
+        "20000,actor,300.0,270.0,250.0,0.05,280.0",
+        "40000,actor,300.0,300.0,300.0,0.2,280.0",
+        "20000,target,300.0,275.0,260.0,0.05,270.0",
+    ]
+    assert err.strip() == "# chosen: target at step 20000"
+
+
+def test_a_folder_without_snapshots_is_an_error(select_robust, tmp_path, capsys):
+    (tmp_path / "checkpoint.pt").touch()
+    assert select_robust.main([str(tmp_path)]) == 2
+    assert "no actor_N.pt or target_N.pt" in capsys.readouterr().err
