@@ -140,6 +140,24 @@ def test_a_dropped_command_holds_the_last_one():
     assert 0.35 < np.mean(received) < 0.65
 
 
+def test_late_commands_arrive_in_order_and_the_newest_is_applied():
+    w, _ = walker(command_late=0.3, command_late_max=3)
+    sim, _ = plain()
+    sent = actions(300)
+    applied = []  # per physics step: the index of the command applied (-1: none yet)
+    for i, action in enumerate(sent):
+        assert w.receive(action)  # late, never lost
+        x = w.physics_step()
+        assert x.state == sim.step(w.held).state  # the physics ran on the applied command
+        matches = [j for j in range(i + 1) if np.array_equal(sent[j], w.held)]
+        applied.append(matches[0] if matches else -1)
+    lags = np.arange(len(sent)) - applied
+    assert np.all(np.diff(applied) >= 0)  # in order: never an older command after a newer one
+    assert lags.min() == 0 and lags.max() == 3  # at most command_late_max steps late
+    held = np.mean(np.diff(applied) == 0)  # steps on which no new command arrived
+    assert 0.2 < held < 0.55
+
+
 def test_pushes_move_the_hull():
     w, _ = walker(push_impulse=8.0, push_interval=0.02)  # a push every step
     sim, _ = plain()
@@ -182,6 +200,7 @@ def test_ranges_are_drawn_per_episode_from_the_seed():
         ({"command_delay": 1.5}, "whole number"),
         ({"control_period": 0}, ">= 1"),
         ({"command_drop": 1.0}, "<= 0.99"),
+        ({"command_late_max": 0}, ">= 1"),
         ({"no_such": 1}, "unknown condition"),
         ({"motor_strength": [1, 2, 3]}, "expected a number"),
     ],
@@ -235,9 +254,10 @@ def leaning(obs):
         {"control_period": 2},
         {"push_impulse": 6.0, "push_interval": 0.2},
         {"command_drop": 0.3},
+        {"command_late": 0.3, "command_late_max": 2},
         {"effort_noise": 8.0},
     ],
-    ids=["noise", "delay", "strength", "period", "pushes", "drop", "effort_noise"],
+    ids=["noise", "delay", "strength", "period", "pushes", "drop", "late", "effort_noise"],
 )
 def test_in_process_and_through_ros_agree_under_every_condition(monkeypatch, values):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
@@ -297,6 +317,17 @@ def test_robustness_markdown_has_a_column_per_policy(capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0] == "| condition | level | random | mc |"
     assert len(lines) == 2 + len([r for r in SUITE if r.middle]) + 2  # + nominal, combined
+
+
+def test_robustness_runs_the_rows_of_the_named_conditions(capsys, tmp_path):
+    argv = ["robustness", "--policy", "random", "--episodes", "1", "--jobs", "1", "--json"]
+    plot = tmp_path / "pushes.png"
+    assert cli.main([*argv, "--condition", "pushes", "--plot", str(plot)]) == 0
+    rows = json.loads(capsys.readouterr().out)["policies"]["random"]
+    assert [r["level"] for r in rows] == [r.level for r in SUITE if r.condition == "pushes"]
+    assert plot.stat().st_size > 5_000
+    assert cli.main([*argv, "--condition", "gravity"]) == 2
+    assert "unknown condition 'gravity'" in capsys.readouterr().err
 
 
 def test_the_shipped_robust_model_reads_its_commands_and_agrees_through_ros(monkeypatch):

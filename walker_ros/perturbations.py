@@ -72,6 +72,22 @@ CONDITIONS = (
         maximum=0.99,
     ),
     Condition(
+        "command_late",
+        0.0,
+        "probability",
+        "each command arrives 1..command_late_max steps late, in order (the last one is held)",
+        0.0,
+        maximum=0.99,
+    ),
+    Condition(
+        "command_late_max",
+        4,
+        "physics steps",
+        "the most steps a late command is late",
+        1,
+        integer=True,
+    ),
+    Condition(
         "motor_strength",
         1.0,
         "x",
@@ -267,6 +283,8 @@ class PerturbedWalker:
             walker.joints = [_ScaledMotor(j, v["motor_strength"]) for j in walker.joints]
         self.delayed = deque([np.zeros(4, np.float32)] * int(v["command_delay"]))
         self.held = np.zeros(4, np.float32)  # the last command received
+        self.in_flight: deque[tuple[int, np.ndarray]] = deque()  # late: (arrival step, command)
+        self.last_arrival = 0
         self.latched = self.held
         self.since_latch = 0
         self.push_probability = DT / v["push_interval"] if v["push_impulse"] > 0 else 0.0
@@ -277,22 +295,36 @@ class PerturbedWalker:
     def release(self) -> None:
         """Commands stopped (a realtime timeout): zero effort from the next latch on."""
         self.held = np.zeros(4, np.float32)
+        self.in_flight.clear()
 
     def in_force(self) -> dict[str, float]:
         """This episode's values of the conditions that are not nominal."""
         return {n: x for n, x in self.values.items() if x != BY_NAME[n].nominal}
 
     def receive(self, action: np.ndarray) -> bool:
-        """A command arrives: False when it is lost (the last one stays held)."""
+        """A command arrives: False when it is lost (the last one stays held). A late one
+        (command_late) is held back until its arrival step; commands keep their order, so
+        one behind a late one waits for it, and the newest arrived is the one applied."""
         drop = self.values["command_drop"]
         if drop > 0 and self.rng.random() < drop:
             return False
-        self.held = np.asarray(action, dtype=np.float32)
+        action = np.asarray(action, dtype=np.float32)
+        late = self.values["command_late"]
+        if late > 0:
+            lateness = 0
+            if self.rng.random() < late:
+                lateness = int(self.rng.integers(1, int(self.values["command_late_max"]) + 1))
+            self.last_arrival = max(self.last_arrival, self.episode_steps + lateness)
+            self.in_flight.append((self.last_arrival, action))
+            return True
+        self.held = action
         return True
 
     def physics_step(self) -> Step:
         """One physics step with the held command, latched every control_period steps."""
         v = self.values
+        while self.in_flight and self.in_flight[0][0] <= self.episode_steps:
+            self.held = self.in_flight.popleft()[1]
         if self.since_latch % int(v["control_period"]) == 0:
             self.latched = self.held
             if v["effort_noise"] > 0:

@@ -54,6 +54,10 @@ SUITE = (
     Row("pushes", "10 N*s", {"push_impulse": 10.0}, 10),
     Row("command drop", "10%", {"command_drop": 0.1}, 0.1),
     Row("command drop", "30%", {"command_drop": 0.3}, 0.3, middle=True),
+    # Late answers as a loaded machine brings them over ROS (bench/realtime_under_load.py:
+    # a third of the steps on a held command, up to 4 in a row): 20% of the commands late.
+    Row("late commands", "10%, <= 80 ms", {"command_late": 0.1}, 0.1),
+    Row("late commands", "20%, <= 80 ms", {"command_late": 0.2}, 0.2, middle=True),
     Row(
         "combined",
         "20 ms + noise 0.02 + 90%",
@@ -132,8 +136,12 @@ def plot(results: dict[str, list[dict]], path: str) -> None:
     """Return and fall rate against level, a panel per condition, a line per policy."""
     from matplotlib.figure import Figure  # the Agg canvas, no pyplot and no display
 
-    conditions = [c for c in dict.fromkeys(r.condition for r in SUITE) if c != "combined"]
-    conditions.remove("nominal")
+    measured = {row["condition"] for rows in results.values() for row in rows}
+    conditions = [
+        c
+        for c in dict.fromkeys(r.condition for r in SUITE)
+        if c in measured and c not in ("nominal", "combined")
+    ]
     fig = Figure(figsize=(3.2 * len(conditions), 6), layout="constrained")
     axes = fig.subplots(2, len(conditions), squeeze=False)
     for j, condition in enumerate(conditions):
@@ -182,6 +190,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--targets", action="store_true", help="only nominal, the middle levels and combined"
     )
+    parser.add_argument(
+        "--condition",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help='only the rows of this condition (repeatable; e.g. "pushes")',
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--markdown", action="store_true", help="print one Markdown table, a column per policy"
@@ -202,6 +217,13 @@ def main(args: argparse.Namespace) -> int:
         load_act(policy, model, args.seed)  # a bad model is one line before any work
     results: dict[str, list[dict]] = {}
     rows = target_rows() if args.targets else SUITE
+    if args.condition:
+        known = list(dict.fromkeys(r.condition for r in SUITE))
+        unknown = [c for c in args.condition if c not in known]
+        if unknown:
+            print(f"error: unknown condition {unknown[0]!r}; choose from {known}", file=sys.stderr)
+            return 2
+        rows = tuple(r for r in rows if r.condition in args.condition)
     total = len(rows) * args.episodes * len(args.policy)
     with tqdm(total=total, unit="ep", file=sys.stderr, desc="robustness") as bar:
         for policy, model in zip(args.policy, models):
