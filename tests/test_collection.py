@@ -3,12 +3,14 @@ precision choice: nothing lost or duplicated across a stop and resume, runs repr
 bf16 and fp32 learn the same."""
 
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
 import torch
 
-from walker_ros.agents.td3 import TD3, TD3Config, load_tensors
+from walker_ros.agents.errors import ModelError
+from walker_ros.agents.td3 import TD3, NumpyActor, TD3Config, load_tensors
 from walker_ros.collection import EnvSpec
 from walker_ros.evaluation import evaluate
 from walker_ros.hardware import choose_precision
@@ -18,10 +20,12 @@ from walker_ros.training import TrainConfig, train_td3
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
 
 
-def train(out, total_steps, should_stop=lambda: False, on_episode=None, spec=None, **extra):
+def train(
+    out, total_steps, should_stop=lambda: False, on_episode=None, spec=None, agent=TINY, **extra
+):
     settings = dict(eval_interval=0, checkpoint_interval=10_000, sync_interval=50)
     cfg = TrainConfig(total_steps=total_steps, out_dir=str(out), **settings | extra)
-    return train_td3(spec or EnvSpec(), cfg, TINY, lambda _: None, on_episode, should_stop)
+    return train_td3(spec or EnvSpec(), cfg, agent, lambda _: None, on_episode, should_stop)
 
 
 def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
@@ -79,6 +83,33 @@ def test_best_pt_is_the_actor_that_was_evaluated(tmp_path):
     assert len(evals) == 6
     best = evaluate(load_act("td3", tmp_path / "best.pt"), 1, TrainConfig().eval_seed)
     assert round(best.summary()["mean"], 3) == max(evals)
+
+
+def test_a_run_starts_from_a_policy_file_and_its_critics_learn_it_first(tmp_path):
+    train(tmp_path / "first", 300)
+    start = tmp_path / "first" / "final.pt"
+    initial = TD3.load_policy(start)
+    quiet = dataclasses.replace(TINY, exploration_noise=0.0, critic_warmup=10**6)
+    warming = train(tmp_path / "warming", 600, agent=quiet, init_policy=str(start))
+    assert warming.updates == 400  # the critics learned...
+    for net in (warming.actor, warming.actor_target):  # ...the actor waited for them
+        for mine, theirs in zip(net.parameters(), initial.actor.parameters()):
+            assert torch.equal(mine, theirs)
+    # No random first steps: every action is the starting actor's (noise 0 here).
+    act = NumpyActor(initial.actor)
+    for obs, action in zip(warming.buffer.obs[:600].numpy(), warming.buffer.actions[:600].numpy()):
+        np.testing.assert_array_equal(action, act(obs))
+
+    learning = train(
+        tmp_path / "learning",
+        600,
+        agent=dataclasses.replace(TINY, critic_warmup=100),
+        init_policy=str(start),
+    )
+    assert not torch.equal(learning.actor.fc1.weight, initial.actor.fc1.weight)
+    with pytest.raises(ModelError, match="hidden"):
+        narrow = dataclasses.replace(TINY, hidden=(8, 8))
+        train(tmp_path / "narrow", 300, agent=narrow, init_policy=str(start))
 
 
 def test_the_run_record_says_which_precision_it_chose(tmp_path):

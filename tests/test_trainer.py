@@ -14,6 +14,7 @@ from rclpy.parameter import Parameter
 from walker_ros import contract
 from walker_ros.agents.tabular import MonteCarlo, QLearning
 from walker_ros.agents.td3 import TD3, load_tensors
+from walker_ros.models import model_path
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
@@ -268,6 +269,26 @@ def test_a_bad_dataset_is_a_startup_error(ros, tmp_path):
     )
     with pytest.raises(StartupError, match="not a walker_ros dataset"):
         trainer.train(lambda: False)
+
+
+def test_a_run_can_start_from_the_shipped_robust_actor(ros, tmp_path):
+    out = tmp_path / "run"
+    overrides = tiny_td3(
+        out,
+        recipe="classic",
+        command_history=2,
+        total_steps=150,
+        eval_interval=0,
+        init_policy="robust",
+        critic_warmup=1_000,
+    )
+    ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
+    shipped = TD3.load_policy(model_path("td3", "robust")).actor.state_dict()
+    final = load_tensors(out / "final.pt")["actor"]
+    assert all(torch.equal(final[name], shipped[name]) for name in shipped)
+    missing = tiny_td3(tmp_path / "o", init_policy=str(tmp_path / "none.pt"))
+    with pytest.raises(StartupError, match="model file not found"):
+        ros.add(TrainerNode, parameter_overrides=missing).train(lambda: False)
 
 
 def test_the_numpy_actor_acts_as_the_torch_one():

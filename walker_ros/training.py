@@ -62,6 +62,10 @@ class TrainConfig:
     """An npz of recorded transitions (`walker-ros bag export`) put in the replay buffer first."""
     offline_updates: int = 0
     """Gradient steps on the buffer before any env step (with `dataset`: offline training)."""
+    init_policy: str | None = None
+    """A TD3 policy file (best.pt, a snapshot, a shipped model) whose actor starts a fresh
+    run, with no random first steps; the critics start untrained (see
+    TD3Config.critic_warmup). Ignored when resuming."""
     conditions: dict[str, str] = dataclasses.field(default_factory=dict)
     """Real-robot conditions for evaluation ({name: 'value' or 'low..high'}, see
     walker_ros.perturbations); the training env is the caller's."""
@@ -205,7 +209,10 @@ def train_td3(
         step, episode = int(state["step"]), int(state["episode"])
         updates_done = int(state.get("updates_done", max(0, step - agent.config.learning_starts)))
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
-    elif cfg.dataset:
+    elif cfg.init_policy:
+        agent.start_from(TD3.load_policy(cfg.init_policy), cfg.init_policy)
+        log(f"actor starts from {cfg.init_policy}")
+    if not checkpoint.exists() and cfg.dataset:
         n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
         log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
         for _ in range(cfg.offline_updates):
@@ -228,7 +235,7 @@ def train_td3(
     exploration = Exploration(
         agent.act_dim,
         agent.config.exploration_noise,
-        agent.config.learning_starts,
+        0 if cfg.init_policy else agent.config.learning_starts,  # random steps
         cfg.curriculum_steps,
     )
     if in_worker:

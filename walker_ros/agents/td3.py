@@ -50,6 +50,9 @@ class TD3Config:
     """Hidden layer widths of actor and critics."""
     bf16: bool = False
     """Run hidden layers under bfloat16 autocast (output layers stay fp32)."""
+    critic_warmup: int = 0
+    """Updates in which only the critics (and their targets) learn: an actor a run starts
+    from (`TD3.start_from`) waits for critics that know it."""
 
 
 class Actor(nn.Module):
@@ -205,21 +208,32 @@ class TD3:
         losses = {"critic_loss": critic_loss.item()}
 
         if self.updates % cfg.policy_delay == 0:
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                actor_loss = -self.critic1(obs, self.actor(obs)).mean()
-            self.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward(inputs=list(self.actor.parameters()))
-            self.actor_optimizer.step()
+            pairs = [(self.critic1, self.critic1_target), (self.critic2, self.critic2_target)]
+            if self.updates > cfg.critic_warmup:
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                    actor_loss = -self.critic1(obs, self.actor(obs)).mean()
+                self.actor_optimizer.zero_grad(set_to_none=True)
+                actor_loss.backward(inputs=list(self.actor.parameters()))
+                self.actor_optimizer.step()
+                pairs.insert(0, (self.actor, self.actor_target))
+                losses["actor_loss"] = actor_loss.item()
             with torch.no_grad():
-                for net, target in (
-                    (self.actor, self.actor_target),
-                    (self.critic1, self.critic1_target),
-                    (self.critic2, self.critic2_target),
-                ):
+                for net, target in pairs:
                     for p, p_target in zip(net.parameters(), target.parameters()):
                         p_target.lerp_(p, cfg.tau)
-            losses["actor_loss"] = actor_loss.item()
         return losses
+
+    def start_from(self, policy: TD3, source: str | Path) -> None:
+        """Begin from `policy`'s actor (loaded from `source`), as the actor and its target;
+        the critics stay untrained. ModelError when its shape differs from this learner's."""
+        theirs = (policy.obs_dim, policy.act_dim, tuple(policy.config.hidden))
+        mine = (self.obs_dim, self.act_dim, tuple(self.config.hidden))
+        if theirs != mine:
+            raise ModelError(
+                f"{source}: actor of (inputs, outputs, hidden) {theirs}, this run needs {mine}"
+            )
+        self.actor.load_state_dict(policy.actor.state_dict())
+        self.actor_target.load_state_dict(policy.actor.state_dict())
 
     # Persistence: tensors only, loaded with weights_only=True (nothing is unpickled).
 

@@ -15,6 +15,7 @@ from walker_ros.agents.errors import ModelError
 from walker_ros.collection import EnvSpec
 from walker_ros.command_history import HistoryObservation
 from walker_ros.hardware import PRECISIONS
+from walker_ros.models import model_path
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
@@ -85,6 +86,14 @@ class TrainerNode(Node):
         )
         self.offline_updates = declare_(
             "offline_updates", 0, "td3: gradient steps on the dataset first", minimum=0
+        )
+        self.init_policy = declare_(
+            "init_policy",
+            "",
+            "td3: a policy file (or a shipped name: robust, nominal) whose actor starts the run",
+        )
+        self.critic_warmup = declare_(
+            "critic_warmup", 0, "td3: first updates that train only the critics", minimum=0
         )
         self.command_history = declare_(
             "command_history", 0, "the last N commands appended to the observation", minimum=0
@@ -200,6 +209,7 @@ class TrainerNode(Node):
             hardcore=self.hardcore,
             dataset=self.dataset or None,
             offline_updates=self.offline_updates,
+            init_policy=str(model_path("td3", self.init_policy)) if self.init_policy else None,
             conditions={n: str(s) for n, s in self.conditions.spans.items()},
             curriculum_steps=self.curriculum_steps,
             precision=self.precision,
@@ -213,10 +223,11 @@ class TrainerNode(Node):
             learning_starts=self.learning_starts,
             actor_lr=self.actor_lr,
             hidden=tuple(self.hidden),
+            critic_warmup=self.critic_warmup,
         )
         try:
             train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)
-        except ModelError as err:  # an unusable dataset file
+        except ModelError as err:  # an unusable dataset or init_policy file
             raise StartupError(str(err)) from None
         model = out / "model.pt"
         # The confirmed snapshot, else the best evaluated one, else the last.
