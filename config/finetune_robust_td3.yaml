@@ -10,7 +10,7 @@ trainer:
     algorithm: td3
     recipe: classic
     output: runs/td3_robust_finetune
-    total_steps: 200000
+    total_steps: 150000
     seed: 0
     command_history: 2
     init_policy: robust
