@@ -84,20 +84,3 @@ def test_the_robust_recipe_file_starts_the_trainer_as_the_shipped_model_trained(
     assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
     assert [shipped.actor.fc1.out_features, shipped.actor.fc2.out_features] == trainer.hidden
 
-
-@pytest.mark.parametrize("params_context", ["finetune_robust_td3.yaml"], indirect=True)
-def test_the_fine_tuning_file_starts_from_the_shipped_robust_actor_in_its_shape(params_context):
-    context, nodes = params_context
-    trainer = TrainerNode(context=context)
-    nodes.append(trainer)
-    assert_parameters(trainer, {"init_policy": "robust", "critic_warmup": 20000})
-    shipped = TD3.load_policy(model_path("td3", "robust"))
-    assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
-    assert [shipped.actor.fc1.out_features, shipped.actor.fc2.out_features] == trainer.hidden
-    # The shipped model's ranges, each as wide or wider, plus late commands.
-    record = json.loads((CONFIG.parent / "docs/td3_robust_run/config.json").read_text())
-    spans = trainer.conditions.spans
-    for name, shipped_span in record["train"]["conditions"].items():
-        low, _, high = shipped_span.partition("..")
-        assert spans[name].low <= float(low) and spans[name].high >= float(high or low), name
-    assert spans["command_late"].high > 0

@@ -55,9 +55,10 @@ SUITE = (
     Row("command drop", "10%", {"command_drop": 0.1}, 0.1),
     Row("command drop", "30%", {"command_drop": 0.3}, 0.3, middle=True),
     # Late answers as a loaded machine brings them over ROS (bench/realtime_under_load.py:
-    # a third of the steps on a held command, up to 4 in a row): 20% of the commands late.
-    Row("late commands", "10%, <= 80 ms", {"command_late": 0.1}, 0.1),
-    Row("late commands", "20%, <= 80 ms", {"command_late": 0.2}, 0.2, middle=True),
+    # a third of the steps on a held command, up to 4 in a row): 20% of the commands late, by
+    # up to 4 steps (80 ms).
+    Row("late commands", "10%", {"command_late": 0.1}, 0.1),
+    Row("late commands", "20%", {"command_late": 0.2}, 0.2, middle=True),
     Row(
         "combined",
         "20 ms + noise 0.02 + 90%",
