@@ -83,4 +83,3 @@ def test_the_robust_recipe_file_starts_the_trainer_as_the_shipped_model_trained(
     shipped = TD3.load_policy(model_path("td3", "robust"))
     assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
     assert [shipped.actor.fc1.out_features, shipped.actor.fc2.out_features] == trainer.hidden
-
