@@ -67,6 +67,9 @@ SUITE = (
 )
 
 
+CONDITION_NAMES = tuple(dict.fromkeys(r.condition for r in SUITE))  # in suite order
+
+
 def run_row(policy: str, model: str | None, row: Row, episodes: int, seed: int) -> dict:
     """One row's summary (a fresh policy: its command history starts empty)."""
     act = load_act(policy, model, seed)
@@ -138,11 +141,7 @@ def plot(results: dict[str, list[dict]], path: str) -> None:
     from matplotlib.figure import Figure  # the Agg canvas, no pyplot and no display
 
     measured = {row["condition"] for rows in results.values() for row in rows}
-    conditions = [
-        c
-        for c in dict.fromkeys(r.condition for r in SUITE)
-        if c in measured and c not in ("nominal", "combined")
-    ]
+    conditions = [c for c in CONDITION_NAMES if c in measured and c not in ("nominal", "combined")]
     fig = Figure(figsize=(3.2 * len(conditions), 6), layout="constrained")
     axes = fig.subplots(2, len(conditions), squeeze=False)
     for j, condition in enumerate(conditions):
@@ -219,9 +218,9 @@ def main(args: argparse.Namespace) -> int:
     results: dict[str, list[dict]] = {}
     rows = target_rows() if args.targets else SUITE
     if args.condition:
-        known = list(dict.fromkeys(r.condition for r in SUITE))
-        unknown = [c for c in args.condition if c not in known]
+        unknown = [c for c in args.condition if c not in CONDITION_NAMES]
         if unknown:
+            known = list(CONDITION_NAMES)
             print(f"error: unknown condition {unknown[0]!r}; choose from {known}", file=sys.stderr)
             return 2
         rows = tuple(r for r in rows if r.condition in args.condition)

@@ -209,14 +209,15 @@ def train_td3(
         step, episode = int(state["step"]), int(state["episode"])
         updates_done = int(state.get("updates_done", max(0, step - agent.config.learning_starts)))
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
-    elif cfg.init_policy:
-        agent.start_from(TD3.load_policy(cfg.init_policy), cfg.init_policy)
-        log(f"actor starts from {cfg.init_policy}")
-    if not checkpoint.exists() and cfg.dataset:
-        n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
-        log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
-        for _ in range(cfg.offline_updates):
-            agent.update()
+    else:
+        if cfg.init_policy:
+            agent.start_from(TD3.load_policy(cfg.init_policy), cfg.init_policy)
+            log(f"actor starts from {cfg.init_policy}")
+        if cfg.dataset:
+            n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
+            log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
+            for _ in range(cfg.offline_updates):
+                agent.update()
     (out / "config.json").write_text(
         json.dumps(
             {
