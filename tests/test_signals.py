@@ -76,6 +76,44 @@ def test_a_signal_while_the_executor_holds_a_future_lock_still_stops():
     assert "signalled inside the lock" in output
 
 
+# A start-up stop that cut a Box2D joint definition's constructor short left an object with no
+# C++ side, whose __del__ printed a TypeError traceback (the sim's stop-test flake, session 6).
+SIGNAL_INSIDE_A_BOX2D_CONSTRUCTOR = """
+    import os, signal, sys
+    import rclpy
+    from walker_ros.nodes import stopping
+    from walker_ros.nodes.sim import SimNode
+
+    def signal_in_a_joint_def(frame, event, arg):
+        code = frame.f_code
+        if event == "call" and code.co_name == "__init__" and "JointDef" in code.co_qualname:
+            sys.settrace(None)
+            os.kill(os.getpid(), signal.SIGINT)  # the handler runs in the constructor
+            print("signalled inside", code.co_qualname, flush=True)
+
+    stopping.install()
+    rclpy.init()
+    sys.settrace(signal_in_a_joint_def)
+    try:
+        SimNode()
+    except KeyboardInterrupt:
+        print("interrupted", flush=True)
+    stopping.requested()  # as every executable's exit: no retry alarm left
+"""
+
+
+def test_a_start_up_stop_inside_a_box2d_constructor_leaves_no_broken_object():
+    proc = run_script(SIGNAL_INSIDE_A_BOX2D_CONSTRUCTOR, next_domain_id())
+    try:
+        output, _ = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, output
+    assert "signalled inside b2RevoluteJointDef.__init__" in output
+    assert "interrupted" in output
+    assert "Traceback" not in output and "Exception ignored" not in output, output
+
+
 # A clean-up that hangs: the stop dumps the stacks after STOP_DEADLINE; a second signal ends it.
 SLOW_CLEAN_UP = """
     import time

@@ -18,6 +18,7 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from walker_ros import cdr, contract, robot_model, visualization
+from walker_ros.nodes import stopping
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare, declare_names
@@ -188,14 +189,15 @@ class SimNode(Node):
             or seed != self.seed
             or self.reseed_requested
         )
-        if reseed:
-            if self.sim is not None:
-                self.sim.close()
-            # Rendering costs nothing until render() is called: camera_every may go on later.
-            self.sim = PerturbedWalker(self.conditions, hardcore, render_mode="rgb_array")
+        with stopping.deferred():  # a stop at start-up waits for Box2D's objects to be whole
+            if reseed:
+                if self.sim is not None:
+                    self.sim.close()
+                # Rendering costs nothing until render() is called: camera_every may go on later.
+                self.sim = PerturbedWalker(self.conditions, hardcore, render_mode="rgb_array")
+            step = self.sim.reset(seed=seed if reseed else None)
         self.reseed_requested = False
         self.seed = seed
-        step = self.sim.reset(seed=seed if reseed else None)
         self.episode_index += 1
         self.episode_return = 0.0
         self.late_steps = self.late_run = self.longest_late = 0

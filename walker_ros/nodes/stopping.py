@@ -3,11 +3,13 @@
 Until the process polls `requested()` (the executor's stop timer, the trainer's loop), the first
 signal raises KeyboardInterrupt, so a stop during imports, `rclpy.init` or a model load never
 waits for them to finish; it is raised again every RETRY_PERIOD (SIGALRM), since a library may
-swallow it. Once polled, a signal only sets a flag, which never takes a lock: a handler that
-completed an rclpy Future could deadlock on the Future's lock held by the code it interrupted
-(the executor adds a done callback to that Future on every spin). A second signal ends the
-process at once, by that signal. SIGUSR1 dumps every thread's stack (faulthandler), and so does
-a stop still running STOP_DEADLINE after the signal, so a slow stop shows where it is.
+swallow it. Inside `deferred()` it waits for the block's end (code that must not be cut short
+halfway, such as a SWIG constructor). Once polled, a signal only sets a flag, which never takes
+a lock: a handler that completed an rclpy Future could deadlock on the Future's lock held by
+the code it interrupted (the executor adds a done callback to that Future on every spin). A
+second signal ends the process at once, by that signal. SIGUSR1 dumps every thread's stack
+(faulthandler), and so does a stop still running STOP_DEADLINE after the signal, so a slow
+stop shows where it is.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ import faulthandler
 import os
 import signal
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 STOP_DEADLINE = 2.0  # s from the first signal to the exit
 RETRY_PERIOD = 0.2  # s between KeyboardInterrupts while the start-up goes on
@@ -26,6 +30,8 @@ class _State:
     polled = False
     signum: int | None = None
     interrupted = False
+    deferring = 0  # nested deferred() blocks running
+    deferred_interrupt = False
 
 
 def install() -> None:
@@ -60,6 +66,30 @@ def interrupted() -> bool:
     return _State.interrupted
 
 
+@contextmanager
+def deferred() -> Iterator[None]:
+    """A start-up KeyboardInterrupt due inside the block is raised at its end instead.
+
+    For code a cut would leave half done: a Box2D object whose SWIG constructor is cut off
+    has no C++ object, and its __del__ prints a TypeError when it is collected."""
+    _State.deferring += 1
+    try:
+        yield
+    finally:
+        _State.deferring -= 1
+    if _State.deferring == 0 and _State.deferred_interrupt and not _State.polled:
+        _State.deferred_interrupt = False
+        raise KeyboardInterrupt
+
+
+def _interrupt() -> None:
+    """Raise the start-up KeyboardInterrupt now, or at the end of a deferred() block."""
+    if _State.deferring:
+        _State.deferred_interrupt = True
+    else:
+        raise KeyboardInterrupt
+
+
 def _on_signal(signum: int, frame) -> None:
     if _State.signum is not None:  # the second: ended by it, as without a handler
         signal.signal(signum, signal.SIG_DFL)
@@ -69,9 +99,9 @@ def _on_signal(signum: int, frame) -> None:
     if not _State.polled:
         _State.interrupted = True
         signal.setitimer(signal.ITIMER_REAL, RETRY_PERIOD, RETRY_PERIOD)
-        raise KeyboardInterrupt
+        _interrupt()
 
 
 def _on_alarm(signum: int, frame) -> None:
     if not _State.polled:
-        raise KeyboardInterrupt
+        _interrupt()
