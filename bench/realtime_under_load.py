@@ -1,7 +1,9 @@
 """Falls over ROS when the policy's answers come late: `sim` (realtime, x4) and `td3_policy`
 in their own processes while busy processes compete for the cores, once per model, in the
-same run. Prints each model's fall rate and mean return over the episodes, and how often the
-sim stepped with no new command (the episode message's late_steps). Not a test.
+same run. Prints each model's fall rate and mean return over the episodes, how often the sim
+stepped with no new command (the episode message's late_steps) and how long those runs of held
+steps were (late_runs), and the same runs in process under the suite's late-command rows, to
+compare. Not a test.
 
 Usage: python bench/realtime_under_load.py [--busy 8] [--episodes 20] [--models nominal robust]
 """
@@ -14,10 +16,12 @@ import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.experimental import EventsExecutor
@@ -25,6 +29,8 @@ from rclpy.node import Node
 
 from walker_ros import contract
 from walker_ros.hardware import cpu_name
+from walker_ros.perturbations import Conditions, PerturbedWalker
+from walker_ros.robustness import SUITE
 
 DOMAIN_ID = 93
 WALKER_ROS = str(Path(sys.executable).with_name("walker-ros"))
@@ -71,6 +77,37 @@ def run_model(model: str, episodes: int, seed: int, rate: float) -> list:
     return summaries[:episodes]
 
 
+def held_share(runs: Counter, steps: int) -> str:
+    held = sum(length * count for length, count in runs.items())
+    return (
+        f"no new command for {held / max(steps, 1):.1%} of steps, at most {max(runs, default=0)} "
+        f"in a row; runs (length:count) {contract.format_runs(dict(runs))}"
+    )
+
+
+def in_process_runs(values: dict, steps: int) -> Counter:
+    """Runs of physics steps with no newly applied command in a PerturbedWalker under `values`,
+    sent a fresh command every step (lockstep, as the suite runs)."""
+    walker = PerturbedWalker(Conditions.parse(values))
+    walker.reset(seed=0)
+    runs, run = Counter(), 0
+    for _ in range(steps):
+        before = walker.held
+        walker.receive(np.zeros(4, np.float32))  # a new object: `held is before` means held
+        step = walker.physics_step()
+        held = walker.held is before
+        if held:
+            run += 1
+        if run and (not held or step.done):  # a run ends with a new command or the episode
+            runs[run], run = runs[run] + 1, 0
+        if step.done:
+            walker.reset()
+    if run:
+        runs[run] += 1
+    walker.close()
+    return runs
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--busy", type=int, default=8, help="busy processes beside (8)")
@@ -91,16 +128,21 @@ def main() -> int:
             falls = sum(e.outcome == "fell" for e in episodes)
             n = max(len(episodes), 1)
             mean = sum(e.episode_return for e in episodes) / n
-            late = sum(e.late_steps for e in episodes) / max(sum(e.steps for e in episodes), 1)
-            longest = max((e.longest_late for e in episodes), default=0)
+            runs = sum((Counter(e.late_runs) for e in episodes), Counter())
+            steps = sum(e.steps for e in episodes)
             print(
                 f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f}; "
-                f"no new command for {late:.1%} of steps, at most {longest} in a row",
+                f"{held_share(runs, steps)}",
                 flush=True,
             )
     finally:
         for p in load:
             p.kill()
+    print("in process, the suite's rows (20,000 steps each):")
+    for row in SUITE:
+        if "command_late" in row.values:
+            runs = in_process_runs(row.values, 20_000)
+            print(f"  {row.condition} {row.level}: {held_share(runs, 20_000)}")
     return 0
 
 

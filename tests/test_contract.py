@@ -81,8 +81,17 @@ def test_episode_message_round_trip():
     msg = contract.episode_message(summary, contract.stamp(10))
     assert contract.episode_summary(msg) == summary
     perturbed = contract.EpisodeSummary(
-        4, 42, 800, 3.5, "fell", {"command_delay": 1.0, "motor_strength": 0.8123456789}, 17, 5
+        4,
+        42,
+        800,
+        3.5,
+        "fell",
+        {"command_delay": 1.0, "motor_strength": 0.8123456789},
+        17,
+        5,
+        {1: 9, 2: 2, 5: 1, 10: 1},
     )
-    assert contract.episode_summary(contract.episode_message(perturbed, contract.stamp(3))) == (
-        perturbed
-    )
+    msg = contract.episode_message(perturbed, contract.stamp(3))
+    assert contract.episode_summary(msg) == perturbed
+    values = {kv.key: kv.value for kv in msg.status[0].values}
+    assert values["late_runs"] == "1:9 2:2 5:1 10:1"  # lengths ascending, as documented

@@ -268,15 +268,16 @@ def test_realtime_episodes_count_the_steps_no_new_command_arrived_for(ros):
     assert ros.spin_until(lambda: sim.episode_pub.get_subscription_count() > 0)
     # Then the callbacks are called by hand, in an order that no timing decides.
     command = serialize_message(Float64MultiArray(data=[10.0, 0.0, 0.0, 0.0]))
-    for arrives in (True, False, False, False, True, False, True, True):
+    for arrives in (True, False, False, False, True, False, True, True, False, False):
         if arrives:
             sim.on_command(command)
         sim.on_tick()
     sim.reset_episode()  # ends the episode: its summary has the counts
     assert ros.spin_until(lambda: listener.episodes)
     summary = listener.episodes[0]
-    assert (summary.outcome, summary.steps) == ("reset", 8)
-    assert (summary.late_steps, summary.longest_late) == (4, 3)
+    assert (summary.outcome, summary.steps) == ("reset", 10)
+    assert (summary.late_steps, summary.longest_late) == (6, 3)
+    assert summary.late_runs == {3: 1, 1: 1, 2: 1}  # the last run, still held at the end, too
 
 
 @pytest.mark.parametrize(

@@ -340,6 +340,18 @@ class EpisodeSummary:
     # and the longest run of them; lockstep: 0.
     late_steps: int = 0
     longest_late: int = 0
+    late_runs: dict[int, int] = field(default_factory=dict)  # run length -> how many runs
+
+
+def format_runs(runs: dict[int, int]) -> str:
+    """`late_runs` as the message carries it: "1:40 2:7", lengths ascending ("" for none)."""
+    return " ".join(f"{length}:{count}" for length, count in sorted(runs.items()))
+
+
+def parse_runs(text: str) -> dict[int, int]:
+    """The inverse of `format_runs`."""
+    pairs = (item.split(":") for item in text.split())
+    return {int(length): int(count) for length, count in pairs}
 
 
 def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
@@ -354,6 +366,7 @@ def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
         KeyValue(key="outcome", value=summary.outcome),
         KeyValue(key="late_steps", value=str(summary.late_steps)),
         KeyValue(key="longest_late", value=str(summary.longest_late)),
+        KeyValue(key="late_runs", value=format_runs(summary.late_runs)),
     ]
     status.values += [
         KeyValue(key=CONDITION_KEY + name, value=repr(value))
@@ -380,4 +393,5 @@ def episode_summary(msg: DiagnosticArray) -> EpisodeSummary:
         },
         late_steps=int(values.get("late_steps", 0)),  # bags from before they existed: 0
         longest_late=int(values.get("longest_late", 0)),
+        late_runs=parse_runs(values.get("late_runs", "")),
     )

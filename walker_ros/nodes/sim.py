@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections import Counter
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -201,6 +202,7 @@ class SimNode(Node):
         self.episode_index += 1
         self.episode_return = 0.0
         self.late_steps = self.late_run = self.longest_late = 0
+        self.late_runs: Counter[int] = Counter()  # ended runs of held steps, by length
         self.episode_over = False
         self.advance_clock()
         self.publish_step(step, with_reward=False)
@@ -215,6 +217,7 @@ class SimNode(Node):
             self.sim.in_force(),
             self.late_steps,
             self.longest_late,
+            dict(self.late_runs + Counter({self.late_run: 1} if self.late_run else {})),
         )
         self.episode_pub.publish(contract.episode_message(summary, self.stamp))
 
@@ -229,6 +232,8 @@ class SimNode(Node):
         if self.episode_over:
             return
         if self.command_arrived:
+            if self.late_run:
+                self.late_runs[self.late_run] += 1
             self.late_run = 0
         else:
             self.late_steps += 1
