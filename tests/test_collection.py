@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from torch.nn import functional as F
 
 from walker_ros.agents.errors import ModelError
 from walker_ros.agents.td3 import TD3, NumpyActor, TD3Config, load_tensors
@@ -110,6 +111,36 @@ def test_a_run_starts_from_a_policy_file_and_its_critics_learn_it_first(tmp_path
     with pytest.raises(ModelError, match="hidden"):
         narrow = dataclasses.replace(TINY, hidden=(8, 8))
         train(tmp_path / "narrow", 300, agent=narrow, init_policy=str(start))
+
+
+def test_an_anchor_keeps_the_actor_near_its_start_across_a_resume(tmp_path):
+    train(tmp_path / "first", 300)
+    start = tmp_path / "first" / "final.pt"
+    initial = TD3.load_policy(start).actor
+
+    def drift(anchor: float) -> float:
+        """Mean squared distance of the trained actor's actions from the starting actor's."""
+        out, agent = tmp_path / f"anchor_{anchor}", dataclasses.replace(TINY, anchor=anchor)
+        ended = []  # stopped after 3 episodes and resumed: the start actor is in the checkpoint
+        train(
+            out,
+            1_500,
+            should_stop=lambda: len(ended) >= 3,
+            on_episode=ended.append,
+            agent=agent,
+            init_policy=str(start),
+        )
+        run = train(out, 1_500, agent=agent, init_policy=str(start))
+        if anchor:
+            for mine, theirs in zip(run.start_actor.parameters(), initial.parameters()):
+                assert torch.equal(mine, theirs)
+        with torch.no_grad():
+            obs = run.buffer.obs[: run.buffer.size]
+            return F.mse_loss(run.actor(obs), initial(obs)).item()
+
+    free, anchored = drift(0.0), drift(2.0)
+    print(f"drift: free {free:.4f}, anchored {anchored:.4f}")
+    assert anchored < free / 4
 
 
 def test_the_run_record_says_which_precision_it_chose(tmp_path):

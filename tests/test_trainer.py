@@ -191,6 +191,8 @@ def test_bad_parameters_are_startup_errors(ros):
         ros.add(TrainerNode, parameter_overrides=params(algorithm="ppo"))
     with pytest.raises(StartupError, match="source"):
         ros.add(TrainerNode, parameter_overrides=params(source="cloud"))
+    with pytest.raises(StartupError, match="set init_policy too"):
+        ros.add(TrainerNode, parameter_overrides=params(anchor=0.4))
 
 
 def test_the_recipe_gives_the_defaults_and_parameters_override_them(ros):
@@ -281,11 +283,13 @@ def test_a_run_can_start_from_the_shipped_robust_actor(ros, tmp_path):
         eval_interval=0,
         init_policy="robust",
         critic_warmup=1_000,
+        anchor=0.4,
     )
     ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
     shipped = TD3.load_policy(model_path("td3", "robust")).actor.state_dict()
-    final = load_tensors(out / "final.pt")["actor"]
-    assert all(torch.equal(final[name], shipped[name]) for name in shipped)
+    final = load_tensors(out / "final.pt")
+    assert all(torch.equal(final["actor"][name], shipped[name]) for name in shipped)
+    assert json.loads(final["config"])["anchor"] == 0.4
     missing = tiny_td3(tmp_path / "o", init_policy=str(tmp_path / "none.pt"))
     with pytest.raises(StartupError, match="model file not found"):
         ros.add(TrainerNode, parameter_overrides=missing).train(lambda: False)

@@ -53,6 +53,11 @@ class TD3Config:
     critic_warmup: int = 0
     """Updates in which only the critics (and their targets) learn: an actor a run starts
     from (`TD3.start_from`) waits for critics that know it."""
+    anchor: float = 0.0
+    """With an actor from `TD3.start_from`: the actor loss adds anchor x mean |Q| x the mean
+    squared distance of its actions from the starting actor's (TD3+BC's term, alpha = 1 /
+    anchor, with the starting actor in place of a dataset's actions): it improves near where
+    it began. 0: plain TD3."""
 
 
 class Actor(nn.Module):
@@ -178,6 +183,7 @@ class TD3:
         self.critic_optimizer = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr, fused=True)
         self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size, self.generator)
         self.updates = 0
+        self.start_actor: Actor | None = None  # what `anchor` keeps the actor near
 
     @torch.no_grad()
     def predict(self, obs: np.ndarray) -> np.ndarray:
@@ -211,7 +217,14 @@ class TD3:
             pairs = [(self.critic1, self.critic1_target), (self.critic2, self.critic2_target)]
             if self.updates > cfg.critic_warmup:
                 with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                    actor_loss = -self.critic1(obs, self.actor(obs)).mean()
+                    action = self.actor(obs)
+                    q = self.critic1(obs, action)
+                    actor_loss = -q.mean()
+                    if self.start_actor is not None:
+                        with torch.no_grad():
+                            start = self.start_actor(obs)
+                        distance = F.mse_loss(action, start)
+                        actor_loss = actor_loss + cfg.anchor * q.abs().mean().detach() * distance
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 actor_loss.backward(inputs=list(self.actor.parameters()))
                 self.actor_optimizer.step()
@@ -234,6 +247,8 @@ class TD3:
             )
         self.actor.load_state_dict(policy.actor.state_dict())
         self.actor_target.load_state_dict(policy.actor.state_dict())
+        if self.config.anchor > 0:
+            self.start_actor = copy.deepcopy(self.actor).requires_grad_(False)
 
     # Persistence: tensors only, loaded with weights_only=True (nothing is unpickled).
 
@@ -259,6 +274,8 @@ class TD3:
         state["buffer"] = self.buffer.state_dict()
         state["updates"] = self.updates
         state["torch_rng"] = self.generator.get_state()
+        if self.start_actor is not None:
+            state["start_actor"] = self.start_actor.state_dict()
         return state
 
     def load_training_state(self, state: dict) -> None:
@@ -270,6 +287,9 @@ class TD3:
         self.buffer.load_state_dict(state["buffer"])
         self.updates = int(state["updates"])
         self.generator.set_state(state["torch_rng"])
+        if "start_actor" in state:
+            self.start_actor = copy.deepcopy(self.actor).requires_grad_(False)
+            self.start_actor.load_state_dict(state["start_actor"])
 
     @classmethod
     def load_policy(cls, path: str | Path) -> TD3:

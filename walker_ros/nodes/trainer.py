@@ -95,6 +95,15 @@ class TrainerNode(Node):
         self.critic_warmup = declare_(
             "critic_warmup", 0, "td3: first updates that train only the critics", minimum=0
         )
+        self.anchor = declare_(
+            "anchor",
+            0.0,
+            "td3, with init_policy: weight of the actor's distance from the starting actor "
+            "(TD3+BC's term, alpha = 1 / anchor)",
+            minimum=0.0,
+        )
+        if self.anchor and not self.init_policy:
+            raise StartupError("anchor keeps the actor near init_policy: set init_policy too")
         self.command_history = declare_(
             "command_history", 0, "the last N commands appended to the observation", minimum=0
         )
@@ -224,6 +233,7 @@ class TrainerNode(Node):
             actor_lr=self.actor_lr,
             hidden=tuple(self.hidden),
             critic_warmup=self.critic_warmup,
+            anchor=self.anchor,
         )
         try:
             train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)
