@@ -9,7 +9,7 @@ trainer:
     algorithm: td3
     recipe: classic
     output: runs/td3_robust
-    total_steps: 1000000
+    total_steps: 700000
     seed: 0
     command_history: 2
     curriculum_steps: 400000
@@ -29,7 +29,8 @@ trainer:
       effort_noise: [0.0, 10.0]
       command_delay: [0, 2]
       command_drop: [0.0, 0.3]
+      command_late: [0.0, 0.25]
       motor_strength: [0.7, 1.3]
       control_period: [1, 2]
-      push_impulse: [0.0, 9.0]
+      push_impulse: [0.0, 10.0]
       push_interval: 2.0

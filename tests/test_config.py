@@ -74,7 +74,7 @@ def test_the_robust_recipe_file_starts_the_trainer_as_the_shipped_model_trained(
     context, nodes = params_context
     trainer = TrainerNode(context=context)
     nodes.append(trainer)
-    record = json.loads((CONFIG.parent / "docs/td3_robust_run/config.json").read_text())
+    record = json.loads((CONFIG.parent / "docs/td3_robust_late_run/config.json").read_text())
     assert trainer.hidden == record["td3"]["hidden"]
     assert trainer.batch_size == record["td3"]["batch_size"]
     assert trainer.curriculum_steps == record["train"]["curriculum_steps"]
