@@ -41,6 +41,16 @@ def run_script(code: str, domain_id: int) -> subprocess.Popen:
     )
 
 
+def finished_script(code: str, timeout: float) -> tuple[int, str]:
+    """`run_script` on a fresh domain, waited for: its exit code and output."""
+    proc = run_script(code, next_domain_id())
+    try:
+        output, _ = proc.communicate(timeout=timeout)
+    finally:
+        proc.kill()
+    return proc.returncode, output
+
+
 # The executor adds a done callback to the future it waits on at every spin, under the future's
 # lock: a SIGINT delivered right there ran a handler that completed the same future, and waited
 # on that lock forever (the sim that hung until SIGKILL).
@@ -67,12 +77,8 @@ SIGNAL_INSIDE_THE_FUTURE_LOCK = """
 
 
 def test_a_signal_while_the_executor_holds_a_future_lock_still_stops():
-    proc = run_script(SIGNAL_INSIDE_THE_FUTURE_LOCK, next_domain_id())
-    try:
-        output, _ = proc.communicate(timeout=20)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, output
+    code, output = finished_script(SIGNAL_INSIDE_THE_FUTURE_LOCK, timeout=20)
+    assert code == 0, output
     assert "signalled inside the lock" in output
 
 
@@ -103,12 +109,8 @@ SIGNAL_INSIDE_A_BOX2D_CONSTRUCTOR = """
 
 
 def test_a_start_up_stop_inside_a_box2d_constructor_leaves_no_broken_object():
-    proc = run_script(SIGNAL_INSIDE_A_BOX2D_CONSTRUCTOR, next_domain_id())
-    try:
-        output, _ = proc.communicate(timeout=60)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, output
+    code, output = finished_script(SIGNAL_INSIDE_A_BOX2D_CONSTRUCTOR, timeout=60)
+    assert code == 0, output
     assert "signalled inside b2RevoluteJointDef.__init__" in output
     assert "interrupted" in output
     assert "Traceback" not in output and "Exception ignored" not in output, output
