@@ -97,3 +97,24 @@ def wait_for_bag(
             return False
         time.sleep(0.5)
     return False
+
+
+class CpuWait:
+    """Seconds the threads of a process waited for a CPU (/proc/PID/task/*/schedstat), kept
+    for threads that have ended too (a stop's DDS threads starved by load slow it as well),
+    and this thread's own wait: while it waits, an exit goes unnoticed."""
+
+    def __init__(self, pid: int):
+        self.pid = pid
+        self.threads: dict[str, int] = {}
+        self.start = self.read()
+
+    def read(self) -> float:
+        tasks = [*Path(f"/proc/{self.pid}/task").glob("*"), Path("/proc/thread-self")]
+        for task in tasks:
+            with contextlib.suppress(OSError):
+                self.threads[str(task)] = int((task / "schedstat").read_text().split()[1])
+        return sum(self.threads.values()) / 1e9
+
+    def since_start(self) -> float:
+        return self.read() - self.start

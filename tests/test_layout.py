@@ -12,6 +12,7 @@ import pytest
 from processes import Process
 
 from walker_ros.executables import EXECUTABLES
+from walker_ros.testing import next_domain_id
 
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name("colcon")
@@ -138,3 +139,19 @@ def test_installed_executables_start_and_stop_on_signals(colcon_install, sig):
         assert started and process.proc.poll() is None, f"{exe}: {process.output()}"
         assert process.stop(sig) == 0, f"{exe}: {process.output()}"
         assert "Traceback" not in process.output()
+
+
+@pytest.mark.parametrize("program", ["sim", "walker-ros"])
+def test_an_executable_starts_from_another_ros_python_environment(tmp_path, program):
+    """A parent of another venv with the ROS wheels (a harness, a tool, a launch under another
+    interpreter) passes on the wheels' bootstrap guard and its own LD_LIBRARY_PATH: rclpy
+    failed to import (librcl_action.so: cannot open shared object file)."""
+    env = {**os.environ, "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1"}
+    env["LD_LIBRARY_PATH"] = str(tmp_path / "other_venv" / "lib")
+    args = [] if program == "sim" else ["sim"]
+    executable = Path(sys.executable).with_name(program)
+    process = Process(args, next_domain_id(), tmp_path, program=executable, env=env)
+    started = process.wait_for("sim ready", timeout=60)
+    assert started and process.proc.poll() is None, process.output()
+    assert process.stop(signal.SIGINT) == 0, process.output()
+    assert "Traceback" not in process.output()

@@ -1,12 +1,12 @@
 """Stops that never hang: every executable exits cleanly within 2 s of SIGINT or SIGTERM at any
-moment (imports, rclpy.init, a model load, discovery, idle, busy); a second signal exits at
-once; a slow stop dumps the Python stacks.
+moment (imports, rclpy.init, a model load, discovery, idle, busy); a second signal right after
+the first (a launch without a tty sends two) continues the stop, one ESCALATION_GRACE later
+exits at once; a slow stop dumps the Python stacks.
 
 WALKER_ROS_STOPS sets the stops per executable (10 here; `make stress-stops`: 100)."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import random
 import signal
@@ -19,10 +19,10 @@ from pathlib import Path
 from statistics import median
 
 import pytest
-from processes import Process
+from processes import CpuWait, Process
 
 from walker_ros.executables import EXECUTABLES
-from walker_ros.nodes.stopping import STOP_DEADLINE
+from walker_ros.nodes.stopping import ESCALATION_GRACE, STOP_DEADLINE
 from walker_ros.testing import next_domain_id
 
 STOPS = int(os.environ.get("WALKER_ROS_STOPS", "10"))
@@ -116,7 +116,8 @@ def test_a_start_up_stop_inside_a_box2d_constructor_leaves_no_broken_object():
     assert "Traceback" not in output and "Exception ignored" not in output, output
 
 
-# A clean-up that hangs: the stop dumps the stacks after STOP_DEADLINE; a second signal ends it.
+# A clean-up that hangs: the stop dumps the stacks after STOP_DEADLINE; a second signal at once
+# continues it, one after ESCALATION_GRACE ends it.
 SLOW_CLEAN_UP = """
     import time
     from rclpy.node import Node
@@ -138,17 +139,22 @@ SLOW_CLEAN_UP = """
 """
 
 
-def test_a_slow_stop_dumps_its_stacks_and_a_second_signal_exits_at_once():
+def test_a_slow_stop_dumps_its_stacks_and_only_a_late_second_signal_exits_at_once():
     proc = run_script(SLOW_CLEAN_UP, next_domain_id())
     lines: list[str] = []
     try:
         assert proc.stdout.readline().strip() == "spinning"
         proc.send_signal(signal.SIGINT)
+        first = time.monotonic()
+        time.sleep(0.03)
+        proc.send_signal(signal.SIGTERM)  # as launch's own, right after the group's SIGINT
         for line in iter(proc.stdout.readline, ""):  # the dump comes STOP_DEADLINE later
             lines.append(line)
             if "in destroy_node" in line:
                 break
         assert any(line.startswith("Timeout (0:00:02)!") for line in lines), lines
+        assert proc.poll() is None  # the second signal did not end the stop
+        time.sleep(max(0.0, first + ESCALATION_GRACE + 0.2 - time.monotonic()))
         proc.send_signal(signal.SIGTERM)
         start = time.monotonic()
         assert proc.wait(timeout=10) == -signal.SIGTERM  # ended by it
@@ -167,27 +173,6 @@ def handles_sigterm(pid: int) -> bool:
         return True  # gone: the exit code tells
     caught = next(line for line in status.splitlines() if line.startswith("SigCgt:"))
     return bool(int(caught.split()[1], 16) & (1 << (signal.SIGTERM - 1)))
-
-
-class CpuWait:
-    """Seconds the threads of a process waited for a CPU (/proc/PID/task/*/schedstat), kept
-    for threads that have ended too (a stop's DDS threads starved by load slow it as well),
-    and this thread's own wait: while it waits, an exit goes unnoticed."""
-
-    def __init__(self, pid: int):
-        self.pid = pid
-        self.threads: dict[str, int] = {}
-        self.start = self.read()
-
-    def read(self) -> float:
-        tasks = [*Path(f"/proc/{self.pid}/task").glob("*"), Path("/proc/thread-self")]
-        for task in tasks:
-            with contextlib.suppress(OSError):
-                self.threads[str(task)] = int((task / "schedstat").read_text().split()[1])
-        return sum(self.threads.values()) / 1e9
-
-    def since_start(self) -> float:
-        return self.read() - self.start
 
 
 @dataclass
@@ -220,9 +205,10 @@ def wait_or_exit(process: Process, seconds: float) -> bool:
 
 
 def signal_and_time(process: Process, stop: Stop, rng: random.Random) -> Stop:
-    """Signal `process` as `stop` says and time its exit. The deadline counts the time it ran or
-    slept, not the time its threads waited for a CPU (on an idle machine the two are the same),
-    so the test holds under load; past it the stacks are dumped and the process killed."""
+    """Signal `process` as `stop` says (a second signal within 0.1 s) and time its exit. The
+    deadline counts the time it ran or slept, not the time its threads waited for a CPU (on an
+    idle machine the two are the same), so the test holds under load; past it the stacks are
+    dumped and the process killed."""
     proc = process.proc
     if not wait_or_exit(process, stop.delay):
         stop.code, stop.output = proc.returncode, process.output() + "exited before the signal\n"
@@ -246,8 +232,7 @@ def signal_and_time(process: Process, stop: Stop, rng: random.Random) -> Stop:
     stop.seconds = time.monotonic() - start
     stop.own = stop.seconds - min(waited, stop.seconds)
     output = process.output()
-    clean = stop.code == 0 or (second_sent and stop.code == -stop.sig)
-    stop.ok = clean and stop.own <= STOP_DEADLINE and "Traceback" not in output
+    stop.ok = stop.code == 0 and stop.own <= STOP_DEADLINE and "Traceback" not in output
     stop.output = "" if stop.ok else output
     return stop
 

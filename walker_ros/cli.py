@@ -23,10 +23,13 @@ TOOLS = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    if argv is None:  # the process itself, not a call from Python
+        entry.use_own_ros_libraries()
+        argv = sys.argv[1:]
     if argv and argv[0] in EXECUTABLES:
-        # Node executables parse their own (ROS) arguments, exactly as under `ros2 run`.
-        return entry.start(argv[0], [f"walker-ros {argv[0]}", *argv[1:]])
+        # Node executables parse their own (ROS) arguments, exactly as under `ros2 run`, and
+        # end the process as they do there.
+        entry.run_executable(argv[0], [f"walker-ros {argv[0]}", *argv[1:]])
     parser = argparse.ArgumentParser(
         prog="walker-ros", description="BipedalWalker as a ROS 2 robot: nodes and tools."
     )

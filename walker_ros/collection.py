@@ -17,7 +17,7 @@ import numpy as np
 
 from walker_ros.command_history import HistoryObservation
 from walker_ros.perturbations import Conditions, PerturbedEnv
-from walker_ros.walker_env import FALL_REWARD, make_env
+from walker_ros.walker_env import FALL_REWARD, Stopped, make_env
 from walker_ros.worker import Worker
 
 Actor = Callable[[np.ndarray], np.ndarray]
@@ -179,9 +179,13 @@ class InlineCollector:
         """`actor` acts when the result is asked for (pass one that follows the learner)."""
         self._request = (actor, n)
 
-    def result(self, should_stop: Callable[[], bool] = lambda: False) -> Chunk:
+    def result(self, should_stop: Callable[[], bool] = lambda: False) -> Chunk | None:
+        """The chunk asked for; None when a stop came while an env waited (`Stopped`)."""
         actor, n = self._request
-        return self.collector.collect(actor, n)
+        try:
+            return self.collector.collect(actor, n)
+        except Stopped:
+            return None
 
     def close(self) -> None:
         self.collector.close()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import collections
 import re
 import time
+from collections.abc import Callable
 from typing import ClassVar
 
 import gymnasium as gym
@@ -29,11 +30,14 @@ from std_srvs.srv import Trigger
 
 from walker_ros import cdr, contract
 from walker_ros.nodes.policy import StampSync, subscribe_sensors
-from walker_ros.walker_env import FALL_REWARD, make_env
+from walker_ros.walker_env import FALL_REWARD, EnvUnavailable, Stopped, make_env
+
+GONE_CHECK_PERIOD = 0.5  # s between looks at the graph while waiting for a sim
 
 
-class SimNotResponding(TimeoutError):
-    """The sim did not answer within the timeout (not running, wrong namespace or domain)."""
+class SimNotResponding(EnvUnavailable, TimeoutError):
+    """The sim did not answer within the timeout (not running, wrong namespace or domain), or
+    it left the graph while the env waited for it."""
 
 
 class RosWalkerEnv(gym.Env):
@@ -48,14 +52,17 @@ class RosWalkerEnv(gym.Env):
         timeout: float = 10.0,
         context: rclpy.Context | None = None,
         executor: Executor | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
     ):
-        """`context`/`executor`: share them to run the env beside other nodes in-process."""
+        """`context`/`executor`: share them to run the env beside other nodes in-process.
+        Every wait for the sim ends with `Stopped` once should_stop() is true."""
         reference = make_env(hardcore)
         self.observation_space = reference.observation_space
         self.action_space = reference.action_space
         self.max_episode_steps = reference.spec.max_episode_steps
         reference.close()
         self.timeout = timeout
+        self.should_stop = should_stop
         self.owns_context = context is None
         if context is None:
             context = rclpy.Context()
@@ -71,6 +78,7 @@ class RosWalkerEnv(gym.Env):
         self.outcomes: dict[int, str] = {}
         self.sync = StampSync(lambda t, frames: self.observations.append((t, frames)))
         subscribe_sensors(self.node, self.sync)
+        self.sensor_topic = self.node.resolve_topic_name(contract.JOINT_STATES)
         qos = contract.STEP_QOS
         self.node.create_subscription(
             Float64,
@@ -93,10 +101,19 @@ class RosWalkerEnv(gym.Env):
         self.outcomes[contract.stamp_ns(msg.header.stamp)] = contract.episode_summary(msg).outcome
 
     def _spin_until(self, done, what: str) -> None:
-        deadline = time.monotonic() + self.timeout
+        """Spin until done(); a stop, a sim gone from the graph or the timeout end it."""
+        now = time.monotonic()
+        deadline, gone_check = now + self.timeout, now + GONE_CHECK_PERIOD
         while not done():
-            if time.monotonic() > deadline:
+            if self.should_stop():
+                raise Stopped(f"stopped while waiting for the sim's {what}")
+            now = time.monotonic()
+            if now > deadline:
                 raise SimNotResponding(f"no {what} from the sim within {self.timeout} s")
+            if now > gone_check:
+                gone_check = now + GONE_CHECK_PERIOD
+                if self.last_stamp >= 0 and not self.node.count_publishers(self.sensor_topic):
+                    raise SimNotResponding(f"the sim left ({self.sensor_topic} has no publisher)")
             self.executor.spin_once(timeout_sec=0.05)
 
     def _call(self, client, request, what: str):

@@ -24,7 +24,7 @@ from walker_ros.command_history import CommandHistory, HistoryAct
 from walker_ros.evaluation import evaluate
 from walker_ros.hardware import choose_precision, cpu_name, precision_reason
 from walker_ros.perturbations import Conditions
-from walker_ros.walker_env import FALL_REWARD
+from walker_ros.walker_env import FALL_REWARD, EnvUnavailable
 from walker_ros.worker import Worker
 
 EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
@@ -179,7 +179,8 @@ def train_td3(
     should_stop: Callable[[], bool] = lambda: False,
 ) -> TD3:
     """Train until cfg.total_steps, cfg.target_return or should_stop(), resuming from
-    out_dir/checkpoint.pt; one update per env transition.
+    out_dir/checkpoint.pt; one update per env transition. An env that cannot go on
+    (EnvUnavailable) ends the run too: the checkpoint is written, then the error raised.
 
     `env` is an Env, a list of Envs stepped in turn (one transition from each per round, as a
     vector env), or a picklable factory of Envs such as EnvSpec: with cfg.collect_in_worker a
@@ -297,6 +298,7 @@ def train_td3(
                 spans,
             )
 
+    lost: EnvUnavailable | None = None
     losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
     # On a terminal only (disable=None): steps/s, elapsed, remaining, the last evaluation.
     bar = tqdm(total=cfg.total_steps, initial=step, unit="step", disable=None, file=sys.stderr)
@@ -310,8 +312,13 @@ def train_td3(
                 for name, value in agent.update().items():
                     losses[name].append(value)
                 updates_done += 1
-            chunk = collector.result(should_stop)
-            if chunk is None:  # a stop while the worker was still collecting
+            try:
+                chunk = collector.result(should_stop)
+            except EnvUnavailable as err:
+                log(f"step {step}: {err}; training ends with a checkpoint")
+                lost = err
+                break
+            if chunk is None:  # a stop while the envs were still collecting
                 break
             before = step
             for obs, action, reward, next_obs, terminated, outcome in zip(
@@ -380,6 +387,8 @@ def train_td3(
         save_tensors(agent.policy_state(), out / "final.pt")
     episodes_log.close()
     evals_log.close()
+    if lost is not None:
+        raise lost
     return agent
 
 

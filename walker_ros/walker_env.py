@@ -20,6 +20,15 @@ GRAVITY = 10.0
 FALL_REWARD = -100.0
 
 
+class Stopped(Exception):
+    """A stop was asked for while an env waited for its robot (RosWalkerEnv's should_stop):
+    the step in progress is dropped, nothing else is lost."""
+
+
+class EnvUnavailable(RuntimeError):
+    """An env cannot go on (its robot left or stopped answering): training ends there."""
+
+
 def make_env(hardcore: bool = False, **kwargs) -> gym.Env:
     """The registered env, with its time limit (1600 steps, or 2000 in hardcore)."""
     return gym.make(HARDCORE_ENV_ID if hardcore else ENV_ID, **kwargs)

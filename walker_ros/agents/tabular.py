@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from walker_ros.agents.errors import ModelError
+from walker_ros.walker_env import EnvUnavailable, Stopped
 
 OBS_DIM = 24
 ACT_DIM = 4
@@ -503,7 +504,9 @@ def _train(
     log: Callable[[str], None],
 ) -> Any:
     """The episode loop of both learners. With `checkpoint`, training resumes from that file
-    when it exists and rewrites it every `checkpoint_interval` episodes and when it ends."""
+    when it exists and rewrites it every `checkpoint_interval` episodes and when it ends, a
+    stop or a lost env (`Stopped`, `EnvUnavailable`: the episode in progress is dropped, the
+    latter raised after the checkpoint) included."""
     if checkpoint_interval < 1:
         raise ValueError("checkpoint_interval must be at least 1 episode")
     cfg = agent.config
@@ -511,17 +514,26 @@ def _train(
     if checkpoint is not None and Path(checkpoint).exists():
         episode, step = agent.resume(checkpoint, env)
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
-    while episode < cfg.episodes and not should_stop():
-        epsilon = cfg.epsilon(episode)
-        info = play(agent, env, _reset(env, episode, cfg.seed), epsilon)
-        step += info["length"]
-        if on_episode is not None:
-            on_episode({"episode": episode, "step": step, "epsilon": epsilon, **info})
-        episode += 1
-        if checkpoint is not None and episode % checkpoint_interval == 0:
-            agent.save_checkpoint(checkpoint, env, episode, step)
+    lost: EnvUnavailable | None = None
+    try:
+        while episode < cfg.episodes and not should_stop():
+            epsilon = cfg.epsilon(episode)
+            info = play(agent, env, _reset(env, episode, cfg.seed), epsilon)
+            step += info["length"]
+            if on_episode is not None:
+                on_episode({"episode": episode, "step": step, "epsilon": epsilon, **info})
+            episode += 1
+            if checkpoint is not None and episode % checkpoint_interval == 0:
+                agent.save_checkpoint(checkpoint, env, episode, step)
+    except Stopped:
+        pass
+    except EnvUnavailable as err:
+        log(f"episode {episode}: {err}; training ends with a checkpoint")
+        lost = err
     if checkpoint is not None:
         agent.save_checkpoint(checkpoint, env, episode, step)
+    if lost is not None:
+        raise lost
     return agent
 
 

@@ -3,17 +3,37 @@ node modules import rclpy, numpy or torch, so a stop during start-up is a clean 
 
 from __future__ import annotations
 
-import gc
 import importlib
+import os
+import sys
 from collections.abc import Callable
 from functools import partial
+from typing import NoReturn
 
 from walker_ros.executables import EXECUTABLES
 from walker_ros.nodes import stopping
 
 
+def use_own_ros_libraries() -> None:
+    """Started by a process of another ROS Python environment, this one re-executes with its
+    own ROS libraries on LD_LIBRARY_PATH. The PyPI wheels add them by re-executing at start-up
+    (ros_wheels_bootstrapper), guarded by a variable that children inherit: a parent that had
+    it set made this environment skip that, and rclpy's imports failed (or took the parent's
+    libraries). A ROS install, whose setup.bash sets the path, has no bootstrapper."""
+    try:
+        from ros_wheels_bootstrapper import get_ros_paths
+    except ImportError:
+        return
+    current = os.environ.get("LD_LIBRARY_PATH", "").split(os.pathsep)
+    ours = [path for path in get_ros_paths().split(os.pathsep) if path not in current]
+    if ours:  # ours first: a library found in the parent's folders would shadow ours
+        path = os.pathsep.join([*ours, *filter(None, current)])
+        os.execve(sys.executable, sys.orig_argv, {**os.environ, "LD_LIBRARY_PATH": path})
+
+
 def start(name: str, args: list[str] | None = None) -> int:
     """Run the executable `name` (EXECUTABLES); stopped before its node exists: exit code 0."""
+    use_own_ros_libraries()
     stopping.install()
     try:
         module, function = EXECUTABLES[name].split(":")
@@ -26,13 +46,22 @@ def start(name: str, args: list[str] | None = None) -> int:
         raise
     finally:
         stopping.requested()  # no more KeyboardInterrupts: the exit is under way
-        # The interpreter's last garbage collections skip what is frozen: with torch loaded
-        # they took 1 s of the exit on this machine; memory goes back to the OS all the same.
-        gc.freeze()
 
 
-def __getattr__(name: str) -> Callable[[], int]:
+def run_executable(name: str, args: list[str] | None = None) -> NoReturn:
+    """`start` as a process: once its clean-up has run, the process ends without the
+    interpreter's teardown. That teardown took seconds with torch loaded on a busy machine,
+    and it restores the default signal handlers first, so the second signal of a launch that
+    signals twice killed a node that had stopped cleanly (exit code -2 or -15). Every file
+    the nodes write is closed by then; the standard streams are flushed here."""
+    code = start(name, args)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def __getattr__(name: str) -> Callable[[], NoReturn]:
     """`sim`, `td3_policy`, ...: the console scripts' functions (setup.py points them here)."""
     if name not in EXECUTABLES:
         raise AttributeError(name)
-    return partial(start, name)
+    return partial(run_executable, name)

@@ -65,12 +65,12 @@ def hand_over_last_messages(node: Node, seconds: float) -> None:
 def run(
     make_node: Callable[[], Node],
     args: list[str] | None = None,
-    work: Callable[[Node, Callable[[], bool]], None] | None = None,
+    work: Callable[[Node, Callable[[], bool]], int] | None = None,
 ) -> int:
     """Init, spin until SIGINT/SIGTERM, destroy, shut down; user errors end in one line.
 
     `work(node, stopped)` replaces spinning for a node with a job of its own (the trainer):
-    it runs until done or until `stopped()` turns true.
+    it runs until done or until `stopped()` turns true, and returns the exit code.
 
     Signals (`stopping`) abort the start-up at once and later only set a flag, which a steady
     timer turns into the future the executor waits on: a callback is never cut off halfway
@@ -84,8 +84,7 @@ def run(
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = make_node()
         if work is not None:
-            work(node, stopping.requested)
-            return 0
+            return work(node, stopping.requested)
         done = Future()
 
         def poll_stop() -> None:

@@ -6,10 +6,14 @@ waits for them to finish; it is raised again every RETRY_PERIOD (SIGALRM), since
 swallow it. Inside `deferred()` it waits for the block's end (code that must not be cut short
 halfway, such as a SWIG constructor). Once polled, a signal only sets a flag, which never takes
 a lock: a handler that completed an rclpy Future could deadlock on the Future's lock held by
-the code it interrupted (the executor adds a done callback to that Future on every spin). A
-second signal ends the process at once, by that signal. SIGUSR1 dumps every thread's stack
-(faulthandler), and so does a stop still running STOP_DEADLINE after the signal, so a slow
-stop shows where it is.
+the code it interrupted (the executor adds a done callback to that Future on every spin).
+
+More signals follow launch's escalation (SIGINT, SIGTERM 5 s later, then SIGKILL): one within
+ESCALATION_GRACE of the first continues the stop under way, since a launch without a tty, a
+script or `docker stop` signals the process group and each child too, so every node gets two
+at once; one later ends the process at once, by that signal. SIGUSR1 dumps every thread's
+stack (faulthandler), and so does a stop still running STOP_DEADLINE after the signal, so a
+slow stop shows where it is.
 """
 
 from __future__ import annotations
@@ -18,17 +22,20 @@ import faulthandler
 import os
 import signal
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 STOP_DEADLINE = 2.0  # s from the first signal to the exit
 RETRY_PERIOD = 0.2  # s between KeyboardInterrupts while the start-up goes on
+ESCALATION_GRACE = 3.0  # s after the first signal in which another one continues the stop
 
 
 class _State:
     installed = False
     polled = False
     signum: int | None = None
+    first_signal_at = 0.0  # time.monotonic()
     interrupted = False
     deferring = 0  # nested deferred() blocks running
     deferred_interrupt = False
@@ -91,10 +98,13 @@ def _interrupt() -> None:
 
 
 def _on_signal(signum: int, frame) -> None:
-    if _State.signum is not None:  # the second: ended by it, as without a handler
-        signal.signal(signum, signal.SIG_DFL)
+    if _State.signum is not None:
+        if time.monotonic() - _State.first_signal_at < ESCALATION_GRACE:
+            return  # the same stop, signalled twice: it goes on
+        signal.signal(signum, signal.SIG_DFL)  # an escalation: ended by it, as without a handler
         os.kill(os.getpid(), signum)
     _State.signum = signum
+    _State.first_signal_at = time.monotonic()
     faulthandler.dump_traceback_later(STOP_DEADLINE, exit=False)
     if not _State.polled:
         _State.interrupted = True

@@ -20,7 +20,7 @@ from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
 from walker_ros.recipes import RECIPES
-from walker_ros.walker_env import FALL_REWARD
+from walker_ros.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 
 ALGORITHMS = ("td3", "qlearning", "mc")
 SOURCES = ("local", "ros")
@@ -164,7 +164,7 @@ class TrainerNode(Node):
         spans = {name: str(span) for name, span in self.conditions.spans.items()}
         return EnvSpec(self.hardcore, spans, self.command_history)
 
-    def make_envs(self) -> list:
+    def make_envs(self, stopped: Callable[[], bool]) -> list:
         if self.source == "local":
             return [self.env_spec()()]
         else:
@@ -172,7 +172,12 @@ class TrainerNode(Node):
 
             try:
                 envs = [
-                    RosWalkerEnv(namespace=ns, hardcore=self.hardcore, context=self.context)
+                    RosWalkerEnv(
+                        namespace=ns,
+                        hardcore=self.hardcore,
+                        context=self.context,
+                        should_stop=stopped,
+                    )
                     for ns in self.namespaces
                 ]
             except SimNotResponding as err:
@@ -187,7 +192,7 @@ class TrainerNode(Node):
         if self.algorithm == "td3" and self.source == "local":  # the env is built where it runs
             model = self._train_td3(self.env_spec(), out, stopped)
         else:
-            envs = self.make_envs()
+            envs = self.make_envs(stopped)
             try:
                 if self.algorithm == "td3":
                     model = self._train_td3(envs, out, stopped)
@@ -265,5 +270,17 @@ class TrainerNode(Node):
             raise StartupError(str(err)) from None
 
 
+def train_until_done(node: TrainerNode, stopped: Callable[[], bool]) -> int:
+    """The trainer's job: exit code 1 when a sim was lost mid-run (after its checkpoint)."""
+    try:
+        node.train(stopped)
+    except Stopped:  # while the sims were being set up: nothing learned, nothing to save
+        pass
+    except EnvUnavailable as err:
+        node.get_logger().error(f"{err}: the run ended early; the same output resumes it")
+        return 1
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
-    return run(TrainerNode, args, work=lambda node, stopped: node.train(stopped))
+    return run(TrainerNode, args, work=train_until_done)
