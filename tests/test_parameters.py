@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
@@ -154,6 +155,60 @@ def test_every_parameter_is_described_and_only_run_time_ones_are_writable(ros, t
         if not descriptor.read_only:
             writable.add(name)
     assert writable == (SIM_RUN_TIME if kind == "sim" else set())
+
+
+class ParameterClient(Node):
+    """What `ros2 param dump` and rqt_reconfigure ask: the node's parameter services."""
+
+    def __init__(self, target: str, **kwargs):
+        super().__init__("parameter_client", **kwargs)
+        self.list = self.create_client(ListParameters, f"{target}/list_parameters")
+        self.get = self.create_client(GetParameters, f"{target}/get_parameters")
+        self.describe = self.create_client(DescribeParameters, f"{target}/describe_parameters")
+
+    def call(self, ros, client, request):
+        assert ros.spin_until(client.service_is_ready), client.srv_name
+        future = client.call_async(request)
+        assert ros.spin_until(future.done), client.srv_name
+        return future.result()
+
+
+@pytest.mark.parametrize(
+    "kind, params",
+    [
+        ("sim", {}),
+        ("sim", {"wait_for_subscribers": ["recorder"]}),
+        ("recorder", {}),
+        ("trainer", {}),
+        ("policy", {}),
+    ],
+)
+def test_every_parameter_answers_through_the_services_alone_and_all_together(
+    ros, tmp_path, kind, params
+):
+    """rclpy answers a get_parameters request with nothing at all when one name in it has no
+    value (`ros2 param dump /sim` printed `ros__parameters: {}`)."""
+    node = make_node(ros, kind, tmp_path, **params)
+    client = ros.add(ParameterClient, node.get_fully_qualified_name())
+    names = client.call(ros, client.list, ListParameters.Request()).result.names
+    assert "use_sim_time" in names and len(names) > 1
+    every = client.call(ros, client.get, GetParameters.Request(names=names)).values
+    assert len(every) == len(names)
+    assert all(value.type != ParameterType.PARAMETER_NOT_SET for value in every), names
+    for name, value in zip(names, every):
+        (alone,) = client.call(ros, client.get, GetParameters.Request(names=[name])).values
+        assert alone == value, name
+    described = client.call(ros, client.describe, DescribeParameters.Request(names=names))
+    assert [d.name for d in described.descriptors] == names
+    assert [d.type for d in described.descriptors] == [value.type for value in every]
+
+
+def test_an_empty_name_list_is_a_typed_read_only_empty_list(ros, tmp_path):
+    sim = make_node(ros, "sim", tmp_path)
+    param = sim.get_parameter("wait_for_subscribers")
+    assert param.type_ == Parameter.Type.STRING_ARRAY and list(param.value) == []
+    descriptor = sim.describe_parameter("wait_for_subscribers")
+    assert descriptor.read_only and descriptor.type == ParameterType.PARAMETER_STRING_ARRAY
 
 
 def test_ranges_are_in_the_descriptors(ros, tmp_path):

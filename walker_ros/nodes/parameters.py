@@ -78,19 +78,23 @@ def declare(
 
 
 def declare_names(node: Node, name: str, description: str) -> list[str]:
-    """Declare a read-only list-of-strings parameter that is empty unless given (rclpy cannot
-    type an empty list, so the default is 'not set') and return its checked value."""
+    """Declare a read-only list-of-strings parameter, empty unless given, and return its
+    checked value.
+
+    rclpy types an empty list as bytes, and a parameter declared with a type but no value
+    makes `get_parameters` answer nothing for every name asked with it (`ros2 param dump`
+    prints `{}`). So it is declared by type, set to its (maybe empty) list, then made
+    read-only."""
     given = node.declare_parameter(name, None, ParameterDescriptor(dynamic_typing=True))
     node.undeclare_parameter(name)
     if given.type_ not in (Parameter.Type.NOT_SET, Parameter.Type.STRING_ARRAY):
         raise StartupError(f"parameter {name} must be a list of strings, got {given.value!r}")
     value = list(given.value or [])
-    node.declare_parameter(
-        name,
-        value or Parameter.Type.STRING_ARRAY,
-        ParameterDescriptor(description=description, read_only=True),
-        ignore_override=True,
-    )
+    kind = Parameter.Type.STRING_ARRAY
+    node.declare_parameter(name, kind, ParameterDescriptor(description=description))
+    node.set_parameters([Parameter(name, kind, value)])
+    descriptor = ParameterDescriptor(description=description, read_only=True, type=kind.value)
+    node.set_descriptor(name, descriptor)
     return value
 
 
