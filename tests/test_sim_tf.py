@@ -144,6 +144,18 @@ def test_robot_description_is_latched_for_late_subscribers(ros):
     assert sim.description_pub.get_subscription_count() == 1
 
 
+def test_a_sim_waiting_for_its_first_command_shows_the_standing_walker_to_late_viewers(ros):
+    """Realtime, before any policy: the first step's tree goes out with every resend, so RViz
+    or Foxglove opened after the sim shows the robot at once."""
+    params = [Parameter("mode", value="realtime"), Parameter("resend_period", value=0.05)]
+    sim = ros.add(SimNode, parameter_overrides=params)
+    listener = ros.add(TfListener)  # after the first step was published
+    first = contract.stamp_ns(contract.stamp(1))
+    assert ros.spin_until(lambda: first in listener.tf, timeout=20)
+    _, pos = pose_in_odom(listener.tf[first], contract.FOOT_FRAMES[0])
+    assert sim.physics_steps == 1 and np.all(np.isfinite(pos))
+
+
 def test_without_joint_tf_the_sim_leaves_the_legs_to_robot_state_publisher(ros):
     listener = ros.add(TfListener)
     ros.add(SimNode, parameter_overrides=lockstep(publish_joint_tf=False, camera_every=1000))

@@ -28,6 +28,7 @@ from walker_ros.perturbations import PerturbedWalker
 from walker_ros.walker_env import DT, Step
 
 MODES = ("realtime", "lockstep")
+EPISODE_LOG_THROTTLE = {"realtime": 0.0, "lockstep": 10.0}  # s between episode log lines
 
 
 class SimNode(Node):
@@ -169,7 +170,8 @@ class SimNode(Node):
             )
         else:
             self.create_timer(self.resend_period, self.on_resend_check, clock=STEADY_CLOCK)
-        self.get_logger().info(f"sim ready: mode={self.mode}, seed={self.seed}")
+        seed = self.get_parameter("seed").value
+        self.get_logger().info(f"sim ready: mode={self.mode}, seed={seed}")
 
     # Episodes
 
@@ -220,6 +222,13 @@ class SimNode(Node):
             dict(self.late_runs + Counter({self.late_run: 1} if self.late_run else {})),
         )
         self.episode_pub.publish(contract.episode_message(summary, self.stamp))
+        # A console is how a launch user sees progress. Lockstep sims serve a learner or an
+        # evaluation, which log their own, at hundreds of episodes a minute: throttled there.
+        self.get_logger().info(
+            f"episode {summary.index}: return {summary.episode_return:.1f} "
+            f"({outcome}, {summary.steps} steps)",
+            throttle_duration_sec=EPISODE_LOG_THROTTLE[self.mode],
+        )
 
     def command_step(self, action: np.ndarray) -> None:
         """Lockstep: one command, `perturb.control_period` physics steps."""
@@ -264,7 +273,6 @@ class SimNode(Node):
         self.last_state = step.state
         self.last_frames = self.encoder.encode(step.state, self.stamp)
         self.publish_sensors()
-        self.tf_pub.publish(self.tf_encoder.encode(step.state, self.stamp))
         if with_reward:
             self.reward_pub.publish(cdr.float64(step.reward))
         self.last_publish_time = time.monotonic()
@@ -303,6 +311,8 @@ class SimNode(Node):
             self.image_pub.publish(visualization.render_image(self.sim.env.render(), self.stamp))
 
     def publish_sensors(self) -> None:
+        """The last step's clock, sensors and /tf (again, on a resend: a viewer that starts
+        while the sim waits for its first command sees the standing walker)."""
         frames = self.last_frames
         if self.publish_clock:
             self.clock_pub.publish(cdr.clock(self.stamp))
@@ -312,6 +322,7 @@ class SimNode(Node):
         self.scan_pub.publish(frames.scan)
         for pub, frame in zip(self.contact_pubs, frames.contacts):
             pub.publish(frame)
+        self.tf_pub.publish(self.tf_encoder.encode(self.last_state, self.stamp))
 
     # Callbacks
 
