@@ -176,6 +176,7 @@ def test_info_prints_what_ros2_bag_info_prints(recording):
     ]
     assert lines[1] == f"Files:             {out.name}.mcap"
     assert lines[3] == "Storage id:        mcap"
+    assert lines[4] == "ROS Distro:        jazzy"  # as rosbag2 writes it (rosbags: its name)
     assert (
         f"Topic: /joint_states | Type: sensor_msgs/msg/JointState | Count: {physics_steps} | "
         "Serialization Format: cdr"

@@ -22,6 +22,7 @@ LOG_TIME_KEY = "log_time"
 RECEIVE_TIME, SIM_TIME = "receive_time", "sim_time"
 LOG_TIMES = (RECEIVE_TIME, SIM_TIME)
 STAMP_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+ROS_DISTRO = "jazzy"  # the distro whose message definitions every bag holds (typestore())
 
 
 def starts_with_stamp(msgtype: str) -> bool:
@@ -157,7 +158,19 @@ class BagWriter:
         if not self.closed and self._writer.storage is not None:
             self._drain()
             self._writer.close()
+            self._name_the_distro()
         self.closed = True
+
+    def _name_the_distro(self) -> None:
+        """metadata.yaml names the distro, as rosbag2 writes it (rosbags writes its own name
+        there; the copy inside the storage file keeps that)."""
+        metadata = self.path / "metadata.yaml"
+        text = metadata.read_text()
+        named = text.replace("  ros_distro: rosbags\n", f"  ros_distro: {ROS_DISTRO}\n", 1)
+        if named != text:
+            tmp = metadata.with_name("metadata.yaml.tmp")
+            tmp.write_text(named)
+            tmp.replace(metadata)
 
 
 _MCAP_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log/publish time
