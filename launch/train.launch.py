@@ -1,37 +1,60 @@
 """Train over ROS: N lockstep sims, each in its own namespace (/w1, /w2, ...), and the trainer
 stepping them together like a vector env.
 
-    ros2 launch walker_ros train.launch.py sims:=2 output:=runs/td3_ros
+    ros2 launch walker_ros train.launch.py sims:=2 output:=runs/td3_ros total_steps:=200000
+
+The launch ends when the trainer does (total_steps reached, or a sim lost: it writes its
+checkpoint first) or when a sim does (the trainer then stops with its checkpoint). Ctrl-C
+writes the checkpoint too; the same output resumes the run.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 
+def ending(name: str) -> list:
+    """What a node's exit does: the launch shuts down, as ROS's own launch files do."""
+    return [LogInfo(msg=f"{name} ended: ending the launch"), Shutdown(reason=f"{name} ended")]
+
+
 def sims_and_trainer(context):
     params_file = LaunchConfiguration("params_file")
     count = int(LaunchConfiguration("sims").perform(context))
+    seed = int(LaunchConfiguration("seed").perform(context))
     namespaces = [f"/w{i}" for i in range(1, count + 1)]
+    shared = {}
+    hardcore = LaunchConfiguration("hardcore").perform(context).strip().lower()
+    if hardcore:
+        if hardcore not in ("true", "false"):
+            raise ValueError(f"launch argument hardcore must be true or false, got {hardcore!r}")
+        shared["hardcore"] = hardcore == "true"
     # Each sim keeps its TF in its namespace: the walkers' frames have the same names.
     nodes = [
         Node(
             package="walker_ros",
             executable="sim",
             namespace=namespace,
-            parameters=[params_file, {"seed": seed}],  # a terrain sequence of its own
+            parameters=[params_file, shared, {"seed": seed + i}],  # a terrain sequence of its own
             remappings=[("/tf", "tf")],
+            output="screen",
+            on_exit=ending(f"{namespace}/sim"),
         )
-        for seed, namespace in enumerate(namespaces, start=1)
+        for i, namespace in enumerate(namespaces, start=1)
     ]
-    trainer_parameters = {"namespaces": namespaces, "output": LaunchConfiguration("output")}
+    trainer = {"namespaces": namespaces, "output": LaunchConfiguration("output"), "seed": seed}
+    total_steps = LaunchConfiguration("total_steps").perform(context).strip()
+    if total_steps:
+        trainer["total_steps"] = int(total_steps)
     nodes.append(
         Node(
             package="walker_ros",
             executable="trainer",
-            parameters=[params_file, trainer_parameters],
+            parameters=[params_file, shared, trainer],
+            output="screen",
+            on_exit=ending("trainer"),
         )
     )
     return nodes
@@ -50,6 +73,22 @@ def generate_launch_description():
             ),
             DeclareLaunchArgument(
                 "output", default_value="runs/td3_ros", description="the trainer's output folder"
+            ),
+            DeclareLaunchArgument(
+                "seed",
+                default_value="0",
+                description="the trainer's seed; sim i gets seed + i",
+            ),
+            DeclareLaunchArgument(
+                "hardcore",
+                default_value="",
+                description="BipedalWalkerHardcore-v3 for the sims and the trainer's evaluations:"
+                " true or false (empty: the params file's)",
+            ),
+            DeclareLaunchArgument(
+                "total_steps",
+                default_value="",
+                description="env steps to train in all (empty: the params file's)",
             ),
             OpaqueFunction(function=sims_and_trainer),
         ]

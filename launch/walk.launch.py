@@ -1,67 +1,133 @@
 """Walk: the sim in realtime and a policy, optionally the recorder and RViz.
 
-ros2 launch walker_ros walk.launch.py policy:=td3 record:=true bag:=run1 rviz:=true
+    ros2 launch walker_ros walk.launch.py policy:=td3 record:=true bag:=run1 rviz:=true
+    ros2 launch walker_ros walk.launch.py real_time_factor:=4 seed:=7 hardcore:=true
+
+The launch ends when any of its nodes ends (a recorder refusing an existing bag, a policy
+whose model does not load): the others are stopped, and the error is on the console.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, Shutdown
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
+POLICIES = ["td3", "qlearning", "mc", "random"]
+# Launch arguments that set a node parameter when given; empty: the params file's value.
+OVERRIDES = {
+    "real_time_factor": ("sim", float, "the sim's speed-up over 50 Hz"),
+    "seed": ("sim", int, "the sim's terrain seed"),
+    "hardcore": ("sim", bool, "BipedalWalkerHardcore-v3 terrain: true or false"),
+    "model": ("policy", str, "the policy's model: a file or a shipped name (robust, nominal)"),
+    "use_sim_time": ("all", bool, "every node on the sim's /clock: true or false"),
+}
 
-def sim_and_policy(context):
-    """With record:=true both wait for the recorder to subscribe (`wait_for_subscribers`): the
-    sim's first observation and the policy's first command, so the bag holds every step and
-    every command from the first on, however long discovery takes."""
-    parameters = [LaunchConfiguration("params_file")]
-    if IfCondition(LaunchConfiguration("record")).evaluate(context):
-        parameters.append({"wait_for_subscribers": ["recorder"]})
-    policy = [LaunchConfiguration("policy"), "_policy"]
-    return [
-        Node(package="walker_ros", executable="sim", parameters=parameters),
-        Node(package="walker_ros", executable=policy, parameters=parameters),
+
+def given(context, kind, name: str):
+    """The launch argument `name` as a parameter value, None when not given."""
+    text = LaunchConfiguration(name).perform(context).strip()
+    if not text:
+        return None
+    if kind is bool:
+        if text.lower() not in ("true", "false"):
+            raise ValueError(f"launch argument {name} must be true or false, got {text!r}")
+        return text.lower() == "true"
+    return kind(text)
+
+
+def nodes(context):
+    """The sim, the policy and (record:=true) the recorder, with the arguments given; each
+    one's exit ends the launch."""
+    params_file = LaunchConfiguration("params_file")
+    namespace = LaunchConfiguration("namespace").perform(context)
+    record = IfCondition(LaunchConfiguration("record")).evaluate(context)
+    overrides = {"sim": {}, "policy": {}, "recorder": {}}
+    for name, (node, kind, _) in OVERRIDES.items():
+        value = given(context, kind, name)
+        for target in overrides if node == "all" else [node]:
+            if value is not None:
+                overrides[target][name] = value
+    # With record:=true the sim and the policy wait for the recorder to subscribe, so the bag
+    # holds every step and every command from the first on, however long discovery takes.
+    audience = {"wait_for_subscribers": ["recorder"]} if record else {}
+    policy = LaunchConfiguration("policy").perform(context)
+    # In a namespace the walker's TF goes there too: several walkers share frame names.
+    tf = [("/tf", "tf")] if namespace else []
+    common = dict(package="walker_ros", namespace=namespace, output="screen", remappings=tf)
+    launched = [
+        Node(
+            executable="sim",
+            parameters=[params_file, overrides["sim"], audience],
+            on_exit=ending("sim"),
+            **common,
+        ),
+        Node(
+            executable=f"{policy}_policy",
+            parameters=[params_file, overrides["policy"], audience],
+            on_exit=ending(f"{policy}_policy"),
+            **common,
+        ),
     ]
+    if record:
+        launched.append(
+            Node(
+                executable="recorder",
+                parameters=[
+                    params_file,
+                    overrides["recorder"],
+                    {"output": LaunchConfiguration("bag")},
+                ],
+                on_exit=ending("recorder"),
+                **common,
+            )
+        )
+    return launched
+
+
+def ending(name: str) -> list:
+    """What a node's exit does: the launch shuts down, as ROS's own launch files do."""
+    return [LogInfo(msg=f"{name} ended: ending the launch"), Shutdown(reason=f"{name} ended")]
 
 
 def generate_launch_description():
     share = FindPackageShare("walker_ros")
-    params_file = LaunchConfiguration("params_file")
-    return LaunchDescription(
-        [
+    arguments = [
+        DeclareLaunchArgument(
+            "policy",
+            default_value="td3",
+            choices=POLICIES,
+            description="which policy node drives the walker",
+        ),
+        DeclareLaunchArgument(
+            "params_file",
+            default_value=PathJoinSubstitution([share, "config", "walk.yaml"]),
+            description="parameters of the sim, the policy and the recorder",
+        ),
+        DeclareLaunchArgument(
+            "namespace", default_value="", description="the walker's namespace (e.g. /w1)"
+        ),
+        *[
             DeclareLaunchArgument(
-                "policy",
-                default_value="td3",
-                choices=["td3", "qlearning", "mc", "random"],
-                description="which policy node drives the walker",
-            ),
-            DeclareLaunchArgument(
-                "params_file",
-                default_value=PathJoinSubstitution([share, "config", "walk.yaml"]),
-                description="parameters of the sim, the policy and the recorder",
-            ),
-            DeclareLaunchArgument(
-                "record", default_value="false", description="record a bag with the recorder"
-            ),
-            DeclareLaunchArgument(
-                "bag", default_value="", description="the bag's folder (default: a dated name)"
-            ),
-            DeclareLaunchArgument(
-                "rviz", default_value="false", description="open RViz with rviz/walker.rviz"
-            ),
-            OpaqueFunction(function=sim_and_policy),
-            Node(
-                package="walker_ros",
-                executable="recorder",
-                parameters=[params_file, {"output": LaunchConfiguration("bag")}],
-                condition=IfCondition(LaunchConfiguration("record")),
-            ),
-            Node(
-                package="rviz2",
-                executable="rviz2",
-                arguments=["-d", PathJoinSubstitution([share, "rviz", "walker.rviz"])],
-                condition=IfCondition(LaunchConfiguration("rviz")),
-            ),
-        ]
+                name, default_value="", description=f"{doc} (empty: the params file's)"
+            )
+            for name, (_, _, doc) in OVERRIDES.items()
+        ],
+        DeclareLaunchArgument(
+            "record", default_value="false", description="record a bag with the recorder"
+        ),
+        DeclareLaunchArgument(
+            "bag", default_value="", description="the bag's folder (default: a dated name)"
+        ),
+        DeclareLaunchArgument(
+            "rviz", default_value="false", description="open RViz with rviz/walker.rviz"
+        ),
+    ]
+    rviz = Node(
+        package="rviz2",
+        executable="rviz2",
+        arguments=["-d", PathJoinSubstitution([share, "rviz", "walker.rviz"])],
+        condition=IfCondition(LaunchConfiguration("rviz")),
     )
+    return LaunchDescription([*arguments, OpaqueFunction(function=nodes), rviz])

@@ -45,14 +45,15 @@ def assert_parameters(node, expected: dict) -> None:
 @pytest.mark.parametrize("params_context", ["walk.yaml"], indirect=True)
 def test_walk_yaml_starts_the_sim_and_the_recorder(params_context, tmp_path):
     context, nodes = params_context
-    sim = SimNode(context=context)
-    nodes.append(sim)
-    assert_parameters(sim, file_parameters("walk.yaml", "sim"))
-    assert sim.mode == "realtime" and sim.markers_every == 5
-    output = Parameter("output", value=str(tmp_path / "bag"))
-    recorder = RecorderNode(context=context, parameter_overrides=[output])
-    nodes.append(recorder)
-    assert_parameters(recorder, file_parameters("walk.yaml", "recorder"))
+    for namespace in ("/", "/w1"):  # walk.launch.py's namespace:=/w1 too
+        sim = SimNode(context=context, namespace=namespace)
+        nodes.append(sim)
+        assert_parameters(sim, file_parameters("walk.yaml", "/**/sim"))
+        assert sim.mode == "realtime" and sim.markers_every == 5
+        output = Parameter("output", value=str(tmp_path / namespace.strip("/") / "bag"))
+        recorder = RecorderNode(context=context, namespace=namespace, parameter_overrides=[output])
+        nodes.append(recorder)
+        assert_parameters(recorder, file_parameters("walk.yaml", "/**/recorder"))
 
 
 @pytest.mark.parametrize("params_context", ["train_ros.yaml"], indirect=True)

@@ -24,11 +24,17 @@ def arguments(name: str) -> dict:
     return {arg.name: arg for arg in description.get_launch_arguments()}
 
 
-def test_walk_launch_declares_policy_record_and_rviz():
+WALK_ARGUMENTS = {"policy", "params_file", "namespace", "record", "bag", "rviz"}
+WALK_ARGUMENTS |= {"real_time_factor", "seed", "hardcore", "model", "use_sim_time"}
+
+
+def test_walk_launch_declares_what_users_change():
     args = arguments("walk.launch.py")
-    assert set(args) == {"policy", "params_file", "record", "bag", "rviz"}
+    assert set(args) == WALK_ARGUMENTS
     assert set(args["policy"].choices) == set(POLICIES)
+    assert all(arg.description for arg in args.values())
 
 
-def test_train_launch_declares_sims_and_output():
-    assert set(arguments("train.launch.py")) == {"sims", "params_file", "output"}
+def test_train_launch_declares_sims_output_and_the_run():
+    args = arguments("train.launch.py")
+    assert set(args) == {"sims", "params_file", "output", "seed", "hardcore", "total_steps"}
