@@ -16,7 +16,7 @@ from walker_ros.agents.errors import ModelError
 from walker_ros.agents.td3 import TD3, TD3Config, save_tensors
 from walker_ros.command_history import HistoryAct
 from walker_ros.evaluation import evaluate
-from walker_ros.models import default_model
+from walker_ros.models import model_path
 from walker_ros.onnx_policy import OnnxActor, load_onnx
 from walker_ros.policies import load_act
 from walker_ros.ros_env import RosWalkerEnv
@@ -32,7 +32,7 @@ def torch_act(actor: nn.Module):
 
 def test_exported_td3_runs_through_ros_as_the_torch_actor_does(tmp_path, ros):
     out = tmp_path / "td3.onnx"
-    assert cli.main(["export", "--policy", "td3", str(out)]) == 0
+    assert cli.main(["export", "--policy", "td3", "--model", "nominal", str(out)]) == 0
     actor = OnnxActor(out)
     assert (actor.input_name, actor.output_name, actor.input_dim) == ("obs", "action", 24)
     seen = []
@@ -43,7 +43,7 @@ def test_exported_td3_runs_through_ros_as_the_torch_actor_does(tmp_path, ros):
         return onnx_act(obs)
 
     through_ros = ros.run_episodes(recording, 2, ros.add_sim(seed=5), timeout=120)
-    torch_actor = TD3.load_policy(default_model("td3")).actor.eval()
+    torch_actor = TD3.load_policy(model_path("td3", "nominal")).actor.eval()
     with torch.no_grad():
         expected = torch_actor(torch.as_tensor(np.array(seen))).numpy()
     np.testing.assert_allclose(np.array([onnx_act(o) for o in seen]), expected, atol=1e-5)

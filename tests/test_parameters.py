@@ -102,6 +102,7 @@ def test_a_wrong_type_or_range_is_a_startup_error(ros, tmp_path, kind, name, val
         (["sim", "-p", "markers_every:=2.0"], "error: parameter markers_every must be an integer"),
         (["random_policy", "-p", "latency_budget:=0.0"], "error: parameter latency_budget must"),
         (["recorder", "-p", "split_size:=-1"], "error: parameter split_size must be >= 0"),
+        (["random_policy", "-p", "model:=actor.onnx"], "error: the random policy takes no model"),
     ],
 )
 def test_the_executables_say_one_error_line_and_exit_2(ros, tmp_path, args, message):

@@ -4,6 +4,7 @@ command, parameters declared on the node, and the one-time latency warning."""
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,3 +102,25 @@ def test_a_repeated_observation_is_answered_again_only_where_the_answer_may_be_l
     assert node.steps == 4
     node.on_observation(3, frames)
     assert node.steps == 5
+
+
+def test_td3_runs_the_robust_model_unless_told_otherwise(ros):
+    """The robust model is better on every row of the suite, nominal included (docs/models.md)."""
+    from walker_ros.nodes.policy import policy_act
+
+    default = ros.add(PolicyNode, "td3_policy", policy_act("td3"))
+    assert Path(default.get_parameter("model").value).name == "td3_robust.pt"
+    nominal = [Parameter("model", value="nominal")]
+    chosen = ros.add(PolicyNode, "nominal_policy", policy_act("td3"), parameter_overrides=nominal)
+    assert chosen.get_parameter("model").value == "nominal"
+    assert cli_default_policy() == "td3"
+
+
+def cli_default_policy() -> str:
+    import argparse
+
+    from walker_ros import demo
+
+    parser = argparse.ArgumentParser()
+    demo.add_arguments(parser)
+    return parser.parse_args([]).policy

@@ -295,11 +295,12 @@ def test_a_run_can_start_from_the_shipped_robust_actor(ros, tmp_path):
         ros.add(TrainerNode, parameter_overrides=missing).train(lambda: False)
 
 
-def test_the_numpy_actor_acts_as_the_torch_one():
+@pytest.mark.parametrize("shipped", ["nominal", "robust"])
+def test_the_numpy_actor_acts_as_the_torch_one(shipped):
     from walker_ros.agents.td3 import NumpyActor
-    from walker_ros.models import default_model
 
-    agent = TD3.load_policy(default_model("td3"))
+    agent = TD3.load_policy(model_path("td3", shipped))
     fast = NumpyActor(agent.actor)
-    for obs in np.random.default_rng(0).normal(size=(100, 24)).astype(np.float32):
+    rng = np.random.default_rng(0)
+    for obs in rng.normal(size=(100, agent.obs_dim)).astype(np.float32):
         np.testing.assert_allclose(fast(obs), agent.predict(obs), atol=1e-4)

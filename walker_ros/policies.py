@@ -17,11 +17,17 @@ POLICIES = ("td3", "qlearning", "mc", "random", "onnx")
 
 def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act:
     """The act function of `policy`; `model` is a file or a shipped name (models.model_path).
-    A `.onnx` file runs with onnxruntime whatever the policy (`onnx`: such a file, required).
+    A `.onnx` file runs with onnxruntime whatever the learner (`onnx`: such a file, required);
+    `random` takes no model.
 
     Raises walker_ros.agents.errors.ModelError for a missing, corrupt or mismatched file.
     """
     if policy == "random":
+        if model:
+            raise ModelError(
+                f"the random policy takes no model, got {model}: run a model with "
+                "td3_policy -p model:=FILE (a .onnx file too)"
+            )
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, 4).astype(np.float32)
     if policy == "onnx" or str(model or "").endswith(".onnx"):

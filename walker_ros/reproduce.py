@@ -1,8 +1,9 @@
 """`walker-ros reproduce`: the seed paper's experiments, rerun, beside the paper's tables.
 
 Random control, Monte Carlo and Q-learning are rerun from scratch (sizes are flags; the
-defaults are the paper's 1000 episodes); TD3 is the shipped model evaluated as the paper did
-(25 episodes), plus its training run's record when given. Learning curves go to PNGs like the
+defaults are the paper's 1000 episodes); TD3 is the shipped nominal model (td3.pt, trained on
+the plain env as the paper's) evaluated as the paper did (25 episodes), plus its training
+run's record when given. Learning curves go to PNGs like the
 paper's figures 5-8.
 """
 
@@ -14,7 +15,6 @@ import sys
 from pathlib import Path
 
 from walker_ros.evaluation import evaluate
-from walker_ros.models import default_model
 from walker_ros.plot_cli import PlotError, plot, read_run
 from walker_ros.policies import load_act
 from walker_ros.training import train_tabular
@@ -83,10 +83,9 @@ def main(args: argparse.Namespace) -> int:
         results[key] = evaluate(load_act(key, model), args.eval_episodes, args.seed).summary()
         results[key]["training"] = _training_summary(out / key)
         _plot(out / key, out / f"{key}.png", f"{name}: training episodes")
-    progress(f"TD3: evaluating the shipped model over {args.td3_episodes} episodes")
-    results["td3"] = evaluate(
-        load_act("td3", default_model("td3")), args.td3_episodes, args.seed
-    ).summary()
+    # The paper's TD3 learned on the plain env: so did the nominal model (td3.pt).
+    progress(f"TD3: evaluating the shipped nominal model over {args.td3_episodes} episodes")
+    results["td3"] = evaluate(load_act("td3", "nominal"), args.td3_episodes, args.seed).summary()
     if args.td3_run is not None:
         _plot(args.td3_run, out / "td3.png", "TD3: training episodes and evaluations")
     (out / "results.json").write_text(json.dumps(results, indent=2))
@@ -96,7 +95,7 @@ def main(args: argparse.Namespace) -> int:
         ("random", "Random control"),
         ("mc", "Monte Carlo (greedy)"),
         ("qlearning", "Q-learning (greedy)"),
-        ("td3", "TD3 (shipped model)"),
+        ("td3", "TD3 (shipped nominal)"),
     ):
         r = results[key]
         ours = f"{r['mean']:9.2f} {r['max']:8.2f} ({r['fall_rate']:.0%}, {r['episodes']} ep)"

@@ -211,8 +211,9 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
 
     def make_act(node: Node) -> Act:
         seed = declare(node, "seed", 0, "seeds the policy's randomness", minimum=0)
-        model = ""
-        if policy != "random":
+        if policy == "random":  # declared, so a model given is an error, not ignored
+            model = declare(node, "model", "", "none: random actions take no model")
+        else:
             default = "" if policy == "onnx" else str(default_model(policy))
             model = declare(node, "model", default, "model file (default: the shipped one)")
         try:
