@@ -9,6 +9,7 @@ import re
 import numpy as np
 import pytest
 import torch
+from recipes import run_recipe
 from torch import nn
 
 from walker_ros import cli
@@ -30,6 +31,7 @@ def torch_act(actor: nn.Module):
     return act
 
 
+@pytest.mark.slow
 def test_exported_td3_runs_through_ros_as_the_torch_actor_does(tmp_path, ros):
     out = tmp_path / "td3.onnx"
     assert cli.main(["export", "--policy", "td3", "--model", "nominal", str(out)]) == 0
@@ -101,17 +103,6 @@ def test_a_missing_or_unreadable_file_is_a_model_error(tmp_path, content):
         load_act("onnx", "")
 
 
-class OnnxablePolicy(nn.Module):
-    """Stable-Baselines3's documented wrapper for exporting an off-policy actor."""
-
-    def __init__(self, actor: nn.Module):
-        super().__init__()
-        self.actor = actor
-
-    def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        return self.actor(observation)
-
-
 def test_stable_baselines3_trained_on_ros_env_runs_on_the_sim(tmp_path, ros):
     from stable_baselines3 import TD3 as SB3TD3
 
@@ -128,13 +119,8 @@ def test_stable_baselines3_trained_on_ros_env_runs_on_the_sim(tmp_path, ros):
     )
     model.learn(total_timesteps=300)
     env.close()
-    # As SB3's "Exporting models" page shows: the actor in a module, a dummy input, opset 17.
     path = tmp_path / "sb3_td3.onnx"
-    dummy_input = torch.randn(1, *model.observation_space.shape)
-    torch.onnx.export(
-        OnnxablePolicy(model.policy.actor), dummy_input, str(path), opset_version=17,
-        input_names=["input"],
-    )  # fmt: skip
+    run_recipe("sb3")["export_sb3"](model, str(path))  # as docs/models-from-...md shows
     act = load_act("onnx", str(path))
     observations = np.random.default_rng(0).uniform(-1, 1, (16, 24)).astype(np.float32)
     for obs in observations:
