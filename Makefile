@@ -1,4 +1,5 @@
 # The README's two commands: `make demo` and `make test`. Each sets up .venv when missing.
+# `make check` is the quick loop: lint and the tests not marked slow.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -6,7 +7,7 @@ STAMP := $(VENV)/.installed
 TF2_MSGS := $(VENV)/.tf2_msgs
 TF2_MSGS_SRC := $(wildcard interfaces/tf2_msgs/*.* interfaces/tf2_msgs/msg/*)
 
-.PHONY: demo test lint bench clean test-under-load stress-stops
+.PHONY: demo test check lint bench clean test-under-load stress-stops
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py $(TF2_MSGS_SRC)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +32,9 @@ demo: $(STAMP)
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest
+
+check: $(STAMP) lint
+	$(BIN)/python -m pytest -q -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

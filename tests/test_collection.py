@@ -29,6 +29,7 @@ def train(
     return train_td3(spec or EnvSpec(), cfg, agent, lambda _: None, on_episode, should_stop)
 
 
+@pytest.mark.slow
 def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
     ended = []  # stop once 5 episodes have ended, some way into the run
     train(tmp_path, 3_000, should_stop=lambda: len(ended) >= 5, on_episode=ended.append)
@@ -55,6 +56,7 @@ def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
             obs, _ = env.reset()
 
 
+@pytest.mark.slow
 def test_worker_runs_are_a_function_of_their_seed(tmp_path):
     first = train(tmp_path / "a", 800)
     second = train(tmp_path / "b", 800)
@@ -76,6 +78,7 @@ def test_an_actor_that_reads_its_commands_trains_in_either_mode(tmp_path, collec
         np.testing.assert_array_equal(agent.buffer.obs[i, 28:32].numpy(), actions[i - 2])
 
 
+@pytest.mark.slow
 def test_best_pt_is_the_actor_that_was_evaluated(tmp_path):
     # The evaluations run in their own process while the learner goes on updating.
     train(tmp_path, 1_200, eval_interval=200, eval_episodes=1)
@@ -86,6 +89,7 @@ def test_best_pt_is_the_actor_that_was_evaluated(tmp_path):
     assert round(best.summary()["mean"], 3) == max(evals)
 
 
+@pytest.mark.slow
 def test_a_run_starts_from_a_policy_file_and_its_critics_learn_it_first(tmp_path):
     train(tmp_path / "first", 300)
     start = tmp_path / "first" / "final.pt"
@@ -113,6 +117,7 @@ def test_a_run_starts_from_a_policy_file_and_its_critics_learn_it_first(tmp_path
         train(tmp_path / "narrow", 300, agent=narrow, init_policy=str(start))
 
 
+@pytest.mark.slow
 def test_an_anchor_keeps_the_actor_near_its_start_across_a_resume(tmp_path):
     train(tmp_path / "first", 300)
     start = tmp_path / "first" / "final.pt"
@@ -189,6 +194,7 @@ def learn_a_bandit(bf16: bool) -> tuple[np.ndarray, np.ndarray]:
     return learned, np.tanh(test_obs @ weights)
 
 
+@pytest.mark.slow
 def test_bf16_and_fp32_learn_the_same_on_a_small_problem():
     fp32, best = learn_a_bandit(bf16=False)
     bf16, _ = learn_a_bandit(bf16=True)

@@ -123,6 +123,7 @@ def record_a_run(run_dir: Path) -> tuple[int, str]:
     return steps, output
 
 
+@pytest.mark.slow
 def test_twenty_runs_in_a_row_are_recorded_from_the_first_step(tmp_path):
     """Every step from step 1 and every command: in lockstep the answer to step k makes step
     k + 1 (the answer to the last, episode over, may still be on its way at the stop)."""

@@ -60,6 +60,7 @@ def ros_env(install: Path) -> dict:
     return env
 
 
+@pytest.mark.slow
 def test_colcon_installs_the_ament_layout(colcon_install):
     prefix = colcon_install / "walker_ros"
     assert (prefix / "share/ament_index/resource_index/packages/walker_ros").is_file()
@@ -74,6 +75,7 @@ def test_colcon_installs_the_ament_layout(colcon_install):
         assert os.access(prefix / "lib/walker_ros" / exe, os.X_OK), exe
 
 
+@pytest.mark.slow
 def test_ros2_run_finds_every_executable(colcon_install):
     code = (
         "from ament_index_python import get_package_prefix; import os, sys;"
@@ -91,6 +93,7 @@ def test_ros2_run_finds_every_executable(colcon_install):
     assert out.stdout.strip() == "True"
 
 
+@pytest.mark.slow
 def test_setup_bash_sets_up_the_install_space(colcon_install):
     """What the README says: `source install/setup.bash`, then the executables (here the bag
     tools, as `ros2 run walker_ros walker-ros bag` finds them) run from the install space."""
@@ -115,6 +118,7 @@ def test_setup_bash_sets_up_the_install_space(colcon_install):
     assert Path(out.stdout.strip().splitlines()[-1]).is_relative_to(colcon_install)
 
 
+@pytest.mark.slow
 def test_installed_code_is_the_one_that_runs(colcon_install):
     """Not the editable checkout: the installed tree must hold every module by itself."""
     code = "import walker_ros.nodes.sim, walker_ros.nodes.policy; print(walker_ros.__file__)"
@@ -129,6 +133,7 @@ def test_installed_code_is_the_one_that_runs(colcon_install):
     assert Path(out.stdout.strip()).is_relative_to(colcon_install)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_installed_executables_start_and_stop_on_signals(colcon_install, sig):
     env = ros_env(colcon_install)

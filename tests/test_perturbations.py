@@ -245,6 +245,7 @@ def leaning(obs):
     return np.clip(np.array([obs[0], -obs[4], obs[1], obs[9]]) * 8.0, -1.0, 1.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "values",
     [
@@ -311,6 +312,7 @@ def test_robustness_targets_run_in_two_processes_as_in_one(capsys):
     assert all(r["middle"] or r["condition"] in ("nominal", "combined") for r in two)
 
 
+@pytest.mark.slow
 def test_robustness_markdown_has_a_column_per_policy(capsys):
     argv = ["robustness", "--policy", "random", "--policy", "mc", "--episodes", "1"]
     assert cli.main([*argv, "--targets", "--markdown", "--jobs", "1"]) == 0

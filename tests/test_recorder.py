@@ -254,6 +254,7 @@ def run_walker(ros, tmp_path, out, sig):
     return code, recorder.output(), sim
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_close_the_bag_completely(ros, tmp_path, sig):
     out = tmp_path / "signalled"
@@ -268,6 +269,7 @@ def test_signals_close_the_bag_completely(ros, tmp_path, sig):
     assert len(result) > 400 and result.skipped == 0
 
 
+@pytest.mark.slow
 def test_after_sigkill_reindex_recovers_the_flushed_messages(ros, tmp_path):
     out = tmp_path / "killed"
     code, output, sim = run_walker(ros, tmp_path, out, signal.SIGKILL)

@@ -305,6 +305,7 @@ def summary(exe: str, results: list[Stop]) -> str:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("exe", list(EXECUTABLES))
 def test_every_executable_stops_within_the_deadline_at_any_moment(exe, tmp_path):
     seed = random.randrange(1 << 30)

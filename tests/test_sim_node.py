@@ -161,6 +161,7 @@ def test_reset_service_and_seed_change_apply_at_next_reset(ros):
     assert {e.outcome for e in listener.episodes} == {"reset"}
 
 
+@pytest.mark.slow
 def test_ten_thousand_resets_in_a_row(ros):
     sim = ros.add(SimNode, parameter_overrides=lockstep())
     for _ in range(100):

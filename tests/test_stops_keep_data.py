@@ -18,6 +18,7 @@ from walker_ros import bags
 from walker_ros.agents.td3 import load_tensors
 from walker_ros.testing import next_domain_id
 
+pytestmark = pytest.mark.slow
 REPEATS = 20
 SIM_LEFT_DEADLINE = 5.0  # s from the sims' exit to the trainer's, not counting CPU waits
 

@@ -83,6 +83,7 @@ def example_env(work: Path, domain_id: int) -> dict:
     return env
 
 
+@pytest.mark.slow
 def test_the_example_package_passes_its_own_tests(example_install):
     """Its tests, run by pytest with the plugin that installing walker_ros brought."""
     tests = example_install / "src" / EXAMPLE.name / "test"
@@ -104,6 +105,7 @@ def test_the_example_package_passes_its_own_tests(example_install):
     assert "4 passed" in result.stdout
 
 
+@pytest.mark.slow
 def test_the_example_executable_walks_the_sim(example_install, ros):
     """`ros2 run walker_heuristic heuristic_policy` in its own process, the sim in this one."""
     exe = example_install / "install" / EXAMPLE.name / "lib" / EXAMPLE.name / "heuristic_policy"

@@ -44,6 +44,7 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
     out = tmp_path / "run"
     trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out))
