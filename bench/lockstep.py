@@ -28,7 +28,7 @@ from walker_ros import cdr, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import spin_for
-from walker_ros.walker_env import WalkerSim, make_env
+from walker_ros.robot.walker_env import WalkerSim, make_env
 
 DOMAIN_ID = 91
 

@@ -28,9 +28,9 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from walker_ros import contract
-from walker_ros.hardware import cpu_name
-from walker_ros.perturbations import Conditions, PerturbedWalker
-from walker_ros.robustness import SUITE
+from walker_ros.evaluation.robustness import SUITE
+from walker_ros.learning.hardware import cpu_name
+from walker_ros.robot.perturbations import Conditions, PerturbedWalker
 
 DOMAIN_ID = 93
 WALKER_ROS = str(Path(sys.executable).with_name("walker-ros"))

@@ -13,11 +13,11 @@ import argparse
 import tempfile
 import time
 
-from walker_ros.agents.td3 import TD3Config
-from walker_ros.collection import EnvSpec
-from walker_ros.hardware import cpu_name, native_bf16
-from walker_ros.recipes import RECIPES
-from walker_ros.training import TrainConfig, train_td3
+from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.hardware import cpu_name, native_bf16
+from walker_ros.learning.recipes import RECIPES
+from walker_ros.learning.td3 import TD3Config
+from walker_ros.learning.training import TrainConfig, train_td3
 
 LEARNING_STARTS = 2_000
 

@@ -12,8 +12,8 @@ import time
 import numpy as np
 import torch
 
-from walker_ros.agents.td3 import TD3, TD3Config
-from walker_ros.walker_env import make_env
+from walker_ros.learning.td3 import TD3, TD3Config
+from walker_ros.robot.walker_env import make_env
 
 
 def ours(steps: int, warmup: int, cfg: TD3Config) -> float:

@@ -29,11 +29,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 from recipe_speed import steps_per_s
 from td3_speed import stable_baselines3
 
-from walker_ros.agents.td3 import TD3Config
-from walker_ros.collection import EnvSpec
-from walker_ros.hardware import choose_precision, cpu_name, precision_reason
-from walker_ros.recipes import RECIPES
-from walker_ros.training import TrainConfig, train_td3
+from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.hardware import choose_precision, cpu_name, precision_reason
+from walker_ros.learning.recipes import RECIPES
+from walker_ros.learning.td3 import TD3Config
+from walker_ros.learning.training import TrainConfig, train_td3
 
 CLASSIC_STEPS_TO_SOLVE = 340_000  # td3.pt (docs/models.md)
 ZOO_STEPS_TO_300 = 743_000  # RL Zoo TD3, BipedalWalker-v3 (facts: rolling 100-episode mean)

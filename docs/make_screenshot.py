@@ -3,7 +3,8 @@
 
 from pathlib import Path
 
-from walker_ros.tf_drawing import screenshot
+from walker_ros.deployment.policies import load_act
+from walker_ros.robot.tf_drawing import screenshot
 
 if __name__ == "__main__":
-    print(screenshot(Path(__file__).with_name("tf_scan.png")))
+    print(screenshot(Path(__file__).with_name("tf_scan.png"), load_act("td3", "nominal")))

@@ -18,15 +18,17 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 
-from walker_ros import bag_cli, bags, cli, contract, render
-from walker_ros.evaluation import evaluate
-from walker_ros.harness import RosHarness
+from walker_ros import bags, cli, contract
+from walker_ros.cli import bag as bag_cli
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode, type_name
 from walker_ros.nodes.sim import SimNode
-from walker_ros.policies import load_act
+from walker_ros.robot import render
+from walker_ros.robot.walker_env import make_env
 from walker_ros.testing import next_domain_id
-from walker_ros.walker_env import make_env
+from walker_ros.testing.harness import RosHarness
 
 SEED = 3  # the sim seed of the recorded runs (the random policy has its own seed 0)
 EPISODES = 3
@@ -493,8 +495,8 @@ def test_render_finds_hardcore_and_reseeds_the_bag_does_not_show(ros, tmp_path):
 
 
 def test_an_exported_bag_fills_the_td3_replay_buffer(recording, tmp_path):
-    from walker_ros.agents.td3 import TD3
-    from walker_ros.training import load_dataset
+    from walker_ros.learning.td3 import TD3
+    from walker_ros.learning.training import load_dataset
 
     out, _, _ = recording
     target, result = bags.export(out, tmp_path / "transitions")

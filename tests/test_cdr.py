@@ -11,9 +11,10 @@ from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from tf2_msgs.msg import TFMessage
 
-from walker_ros import cdr, contract, robot_model
+from walker_ros import cdr, contract
 from walker_ros.nodes.policy import StampSync
-from walker_ros.walker_env import WalkerSim
+from walker_ros.robot import robot_model
+from walker_ros.robot.walker_env import WalkerSim
 
 
 def states(episodes=2, seed=3):

@@ -10,13 +10,13 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from walker_ros.agents.errors import ModelError
-from walker_ros.agents.td3 import TD3, NumpyActor, TD3Config, load_tensors
-from walker_ros.collection import EnvSpec
-from walker_ros.evaluation import evaluate
-from walker_ros.hardware import choose_precision
-from walker_ros.policies import load_act
-from walker_ros.training import TrainConfig, train_td3
+from walker_ros.deployment.policies import load_act
+from walker_ros.errors import ModelError
+from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.hardware import choose_precision
+from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors
+from walker_ros.learning.training import TrainConfig, train_td3
 
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
 

@@ -9,9 +9,9 @@ import rclpy
 import yaml
 from rclpy.parameter import Parameter
 
-from walker_ros.agents.td3 import TD3
 from walker_ros.contract import ACT_DIM, OBS_DIM
-from walker_ros.models import model_path
+from walker_ros.deployment.models import model_path
+from walker_ros.learning.td3 import TD3
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.trainer import TrainerNode

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from walker_ros import contract
-from walker_ros.walker_env import WalkerSim
+from walker_ros.robot.walker_env import WalkerSim
 
 JOINT_AND_CONTACT = [4, 5, 6, 7, 8, 9, 10, 11, 12, 13]
 

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from walker_ros import cli
-from walker_ros.evaluation import Evaluation, evaluate, evaluate_through_ros
-from walker_ros.policies import load_act
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
+from walker_ros.evaluation.results import Evaluation
 from walker_ros.testing import next_domain_id
 
 

@@ -11,9 +11,9 @@ import pytest
 import torch
 from recipes import run_recipe
 
-from walker_ros.evaluation import evaluate
-from walker_ros.policies import load_act
-from walker_ros.walker_env import make_env
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.robot.walker_env import make_env
 
 
 def observations(n: int = 64) -> np.ndarray:

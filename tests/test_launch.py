@@ -13,7 +13,7 @@ pytest.importorskip(
 from launch import LaunchContext
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 
-from walker_ros.policies import POLICIES
+from walker_ros.deployment.policies import POLICIES
 
 LAUNCH = Path(__file__).resolve().parents[1] / "launch"
 

@@ -13,13 +13,13 @@ from recipes import run_recipe
 from torch import nn
 
 from walker_ros import cli
-from walker_ros.agents.errors import ModelError
-from walker_ros.agents.td3 import TD3, TD3Config, save_tensors
-from walker_ros.command_history import HistoryAct
-from walker_ros.evaluation import evaluate
-from walker_ros.models import model_path
-from walker_ros.onnx_policy import OnnxActor, load_onnx
-from walker_ros.policies import load_act
+from walker_ros.deployment.models import model_path
+from walker_ros.deployment.onnx_policy import OnnxActor, load_onnx
+from walker_ros.deployment.policies import load_act
+from walker_ros.errors import ModelError
+from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.learning.td3 import TD3, TD3Config, save_tensors
+from walker_ros.robot.command_history import HistoryAct
 from walker_ros.ros_env import RosWalkerEnv
 
 

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from walker_ros import cli, contract
-from walker_ros.command_history import CommandHistory, HistoryAct, HistoryObservation
-from walker_ros.evaluation import evaluate, evaluate_through_ros
-from walker_ros.perturbations import (
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
+from walker_ros.evaluation.robustness import SUITE
+from walker_ros.robot.command_history import CommandHistory, HistoryAct, HistoryObservation
+from walker_ros.robot.perturbations import (
     CONDITIONS,
     Conditions,
     PerturbationError,
@@ -17,10 +19,8 @@ from walker_ros.perturbations import (
     Span,
     observation_noise,
 )
-from walker_ros.policies import load_act
-from walker_ros.robustness import SUITE
+from walker_ros.robot.walker_env import WalkerSim
 from walker_ros.testing import next_domain_id
-from walker_ros.walker_env import WalkerSim
 
 
 def actions(n, seed=0):

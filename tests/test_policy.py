@@ -12,7 +12,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import policy_node
-from walker_ros.evaluation import evaluate
+from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.nodes.policy import PolicyNode
 from walker_ros.nodes.spin import StartupError
 
@@ -82,7 +82,7 @@ def test_a_repeated_observation_is_answered_again_only_where_the_answer_may_be_l
 
     from walker_ros import contract
     from walker_ros.cdr import StepEncoder
-    from walker_ros.walker_env import WalkerSim
+    from walker_ros.robot.walker_env import WalkerSim
 
     node = ros.add(policy_node, lambda obs: np.zeros(4, np.float32), name="repeats")
     frames = StepEncoder().encode(WalkerSim().reset(seed=0).state, contract.stamp(1))
@@ -119,7 +119,7 @@ def test_td3_runs_the_robust_model_unless_told_otherwise(ros):
 def cli_default_policy() -> str:
     import argparse
 
-    from walker_ros import demo
+    from walker_ros.cli import demo
 
     parser = argparse.ArgumentParser()
     demo.add_arguments(parser)

@@ -21,11 +21,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from walker_ros import bags, contract, robot_model
+from walker_ros import bags, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode, type_name
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
+from walker_ros.robot import robot_model
 
 
 def test_an_existing_output_is_a_startup_error_never_an_overwrite(ros, tmp_path):

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from urdf_parser_py.urdf import URDF
 
-from walker_ros import contract, robot_model, visualization
-from walker_ros.walker_env import WalkerSim
+from walker_ros import contract
+from walker_ros.robot import robot_model, visualization
+from walker_ros.robot.walker_env import WalkerSim
 
 LEG_H = robot_model.LEG_H
 

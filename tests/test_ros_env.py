@@ -6,8 +6,8 @@ from gymnasium.utils.env_checker import check_env
 from rclpy.parameter import Parameter
 
 from walker_ros.nodes.sim import SimNode
+from walker_ros.robot.walker_env import make_env
 from walker_ros.ros_env import RosWalkerEnv, SimNotResponding
-from walker_ros.walker_env import make_env
 
 
 @pytest.fixture
@@ -65,7 +65,7 @@ def test_no_sim_is_a_clear_timeout(ros):
 
 def test_under_conditions_it_equals_the_in_process_env(ros):
     """A command that runs two physics steps, a delay: episodes end where PerturbedEnv's do."""
-    from walker_ros.perturbations import Conditions, PerturbedEnv
+    from walker_ros.robot.perturbations import Conditions, PerturbedEnv
 
     values = {"control_period": 2, "command_delay": 1}
     ros.add(

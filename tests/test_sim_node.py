@@ -19,7 +19,7 @@ from std_srvs.srv import Trigger
 from walker_ros import contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
-from walker_ros.walker_env import make_env
+from walker_ros.robot.walker_env import make_env
 
 
 class Listener(Node):
@@ -318,3 +318,15 @@ def test_start_up_parameters_refuse_changes(ros):
     assert sim.get_parameter("mode").value == "lockstep"
     (result,) = sim.set_parameters([Parameter("auto_reset", value=False)])
     assert result.successful
+
+
+def test_the_console_shows_the_seed_and_each_episode(ros, capfd):
+    """A launch user sees progress on the console: the ready line names the seed parameter
+    (it said seed=None while waiting for subscribers) and each episode's return."""
+    ros.add_sim("/waiting", seed=3, wait_for_subscribers=["recorder"])
+    sim = ros.add_sim(seed=5)
+    ros.add(PolicyNode, "random_policy", policy_act("random"))
+    assert ros.spin_until(lambda: sim.episode_index >= 1, timeout=30)
+    err = capfd.readouterr().err
+    assert "sim ready: mode=lockstep, seed=3" in err and "seed=None" not in err
+    assert "episode 0: return " in err

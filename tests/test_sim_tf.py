@@ -13,9 +13,10 @@ from tf2_msgs.msg import TFMessage
 from urdf_parser_py.urdf import URDF
 from visualization_msgs.msg import MarkerArray
 
-from walker_ros import contract, robot_model, visualization
+from walker_ros import contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
+from walker_ros.robot import robot_model, visualization
 
 HEADED = [(Imu, contract.IMU), (TwistStamped, contract.TWIST), (LaserScan, contract.SCAN)]
 HEADED += [(Range, topic) for topic in contract.CONTACTS]

@@ -7,8 +7,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from walker_ros.agents.errors import ModelError
-from walker_ros.agents.tabular import (
+from walker_ros.errors import ModelError
+from walker_ros.learning.tabular import (
     DEFAULT_ACTIONS,
     Discretizer,
     MonteCarlo,

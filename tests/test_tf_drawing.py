@@ -1,14 +1,16 @@
-"""The README's picture: the URDF and /tf drawn over the scan (walker_ros/tf_drawing.py)."""
+"""The README's picture: the URDF and /tf drawn over the scan (walker_ros/robot/tf_drawing.py)."""
 
 import math
 
 from PIL import Image
 
-from walker_ros import contract, robot_model, tf_drawing
+from walker_ros import contract
+from walker_ros.deployment.policies import load_act
+from walker_ros.robot import robot_model, tf_drawing
 
 
 def test_the_scan_placed_by_tf_ends_where_box2d_hit():
-    sim, state = tf_drawing.walk(60)
+    sim, state = tf_drawing.walk(60, load_act("td3", "nominal"))
     try:
         scan = contract.to_messages(state, contract.stamp(61)).scan
         poses = tf_drawing.frame_poses(robot_model.transforms(state))
@@ -33,6 +35,6 @@ def test_urdf_boxes_sit_on_their_links():
 
 
 def test_the_screenshot_is_drawn(tmp_path):
-    out = tf_drawing.screenshot(tmp_path / "tf_scan.png", steps=5)
+    out = tf_drawing.screenshot(tmp_path / "tf_scan.png", load_act("td3", "nominal"), steps=5)
     with Image.open(out) as image:
         assert image.size == (960, 504)

@@ -12,13 +12,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import contract
-from walker_ros.agents.tabular import MonteCarlo, QLearning
-from walker_ros.agents.td3 import TD3, load_tensors
-from walker_ros.models import model_path
+from walker_ros.deployment.models import model_path
+from walker_ros.learning.tabular import MonteCarlo, QLearning
+from walker_ros.learning.td3 import TD3, load_tensors
+from walker_ros.learning.training import train_tabular
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
-from walker_ros.training import train_tabular
 
 
 def params(**values):
@@ -157,7 +157,7 @@ def test_a_corrupt_tabular_checkpoint_is_a_startup_error(ros, tmp_path):
 
 @pytest.mark.parametrize("algorithm, cls", [("qlearning", QLearning), ("mc", MonteCarlo)])
 def test_stopped_tabular_training_resumes_to_the_uninterrupted_table(tmp_path, algorithm, cls):
-    from walker_ros.walker_env import make_env
+    from walker_ros.robot.walker_env import make_env
 
     whole = train_tabular(algorithm, make_env(), 6, 0, tmp_path / "whole")
     # One env for both parts: Box2D's world keeps state across resets, and no checkpoint can.
@@ -222,13 +222,13 @@ def test_a_target_return_stops_the_run_once_a_check_confirms_it(ros, tmp_path, p
 
 
 def make_obs():
-    from walker_ros.walker_env import make_env
+    from walker_ros.robot.walker_env import make_env
 
     return make_env().reset(seed=0)[0]
 
 
 def test_checkpoint_size_follows_the_buffer_not_its_capacity(tmp_path):
-    from walker_ros.agents.td3 import TD3Config, save_tensors
+    from walker_ros.learning.td3 import TD3Config, save_tensors
 
     agent = TD3(24, 4, TD3Config(buffer_size=200_000))
     for _ in range(10):
@@ -239,7 +239,7 @@ def test_checkpoint_size_follows_the_buffer_not_its_capacity(tmp_path):
 
 def write_dataset(path, steps=300, seed=0):
     """Transitions as `walker-ros bag export` writes them, from a random rollout."""
-    from walker_ros.walker_env import make_env
+    from walker_ros.robot.walker_env import make_env
 
     env, rng = make_env(), np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
@@ -298,7 +298,7 @@ def test_a_run_can_start_from_the_shipped_robust_actor(ros, tmp_path):
 
 @pytest.mark.parametrize("shipped", ["nominal", "robust"])
 def test_the_numpy_actor_acts_as_the_torch_one(shipped):
-    from walker_ros.agents.td3 import NumpyActor
+    from walker_ros.learning.td3 import NumpyActor
 
     agent = TD3.load_policy(model_path("td3", shipped))
     fast = NumpyActor(agent.actor)

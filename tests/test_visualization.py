@@ -12,12 +12,13 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
 from visualization_msgs.msg import Marker, MarkerArray
 
-from walker_ros import cli, contract, render, visualization
+from walker_ros import cli, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
+from walker_ros.robot import render, visualization
+from walker_ros.robot.walker_env import make_env
 from walker_ros.testing import next_domain_id
-from walker_ros.walker_env import make_env
 
 EXPECTED_IDS = {
     "terrain": {0, 1, 2},
@@ -238,7 +239,7 @@ EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
 
 
 def write_run(folder, episodes=45, evals=3, torn_last_line=False):
-    """Small CSVs in the format walker_ros.training writes."""
+    """Small CSVs in the format walker_ros.learning.training writes."""
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(0)
     with (folder / "episodes.csv").open("w", newline="") as f:
@@ -264,7 +265,7 @@ def write_run(folder, episodes=45, evals=3, torn_last_line=False):
 
 
 def test_training_writes_the_columns_the_plot_reads():
-    from walker_ros import training  # imports torch: only the constants are checked
+    from walker_ros.learning import training  # imports torch: only the constants are checked
 
     assert training.EPISODE_FIELDS == EPISODE_FIELDS
     assert training.EVAL_FIELDS == EVAL_FIELDS

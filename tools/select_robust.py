@@ -14,7 +14,7 @@ import re
 import sys
 from pathlib import Path
 
-from walker_ros.robustness import run_suite, target_rows
+from walker_ros.evaluation.robustness import run_suite, target_rows
 
 FIELDS = ("step", "actor", "nominal", "middle_mean", "middle_min", "middle_fall_rate", "combined")
 SNAPSHOT = re.compile(r"(?P<actor>actor|target)_(?P<step>\d+)\.pt")

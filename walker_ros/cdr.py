@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from builtin_interfaces.msg import Time
 
-from walker_ros import contract, robot_model
-from walker_ros.walker_env import RobotState
+from walker_ros import contract
+from walker_ros.robot import robot_model
+from walker_ros.robot.walker_env import RobotState
 
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian
 _U32 = struct.Struct("<I")

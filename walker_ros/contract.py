@@ -8,7 +8,7 @@ negative pitch about y. `msg_docs/` describes the same contract for people.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -23,7 +23,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from walker_ros.walker_env import DT, RobotState, specific_force
+from walker_ros.robot.walker_env import DT, RobotState, specific_force
 
 # Names: relative, so a namespace or a remap moves a whole walker.
 JOINT_STATES = "joint_states"
@@ -42,7 +42,7 @@ CAMERA = "camera/image_raw"  # sensor_msgs/Image rgb8, sim parameter camera_ever
 # tf2_msgs/TFMessage every step. Absolute, where tf2 listens: a namespaced walker that shares
 # a domain with others remaps it (`/tf:=tf`, as launch/train.launch.py does).
 TF = "/tf"
-ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String: the URDF (walker_ros.robot_model)
+ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String: the URDF (walker_ros.robot.robot_model)
 
 JOINT_NAMES = ("hip_1", "knee_1", "hip_2", "knee_2")
 WORLD_FRAME = "odom"
@@ -62,6 +62,7 @@ LIDAR_RAYS = 10
 LIDAR_ANGLE_MIN = -math.pi / 2  # straight down, in LIDAR_FRAME
 LIDAR_ANGLE_INCREMENT = 1.5 / LIDAR_RAYS
 OBS_DIM, ACT_DIM = 24, 4
+Act = Callable[[np.ndarray], np.ndarray]  # a policy: observation in, action out
 
 # Reliable publishers match reliable and best-effort (sensor_data) subscribers alike. KEEP_LAST
 # lets a reliable writer overwrite what a slow reader has not acknowledged: the depth covers

@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 
 from walker_ros import cdr, contract
 from walker_ros.nodes.policy import StampSync, subscribe_sensors
-from walker_ros.walker_env import FALL_REWARD, EnvUnavailable, Stopped, make_env
+from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped, make_env
 
 GONE_CHECK_PERIOD = 0.5  # s between looks at the graph while waiting for a sim
 

@@ -33,8 +33,8 @@ def render_bag_episode(
     changed `hardcore`) are found by the replay: an episode that diverges in the continued env
     is retried in a fresh one (the hardcore setting so far, then the other).
     """
-    from walker_ros import render
-    from walker_ros.walker_env import FPS, make_env
+    from walker_ros.robot import render
+    from walker_ros.robot.walker_env import FPS, make_env
 
     if every < 1 or not 0 < scale <= 1:
         raise BagError(f"need every >= 1 and 0 < scale <= 1, got every={every}, scale={scale}")

@@ -11,7 +11,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from walker_ros.nodes.spin import StartupError
-from walker_ros.perturbations import CONDITIONS, Conditions, PerturbationError
+from walker_ros.robot.perturbations import CONDITIONS, Conditions, PerturbationError
 
 PREFIX = "perturb."
 

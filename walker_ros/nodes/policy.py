@@ -13,13 +13,14 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from walker_ros import cdr, contract
-from walker_ros.agents.errors import ModelError
-from walker_ros.models import default_model
+from walker_ros.contract import Act
+from walker_ros.deployment.models import default_model
+from walker_ros.deployment.policies import load_act
+from walker_ros.errors import ModelError
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
 from walker_ros.nodes.parameters import declare, declare_names
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
-from walker_ros.policies import Act, load_act
-from walker_ros.walker_env import DT
+from walker_ros.robot.walker_env import DT
 
 
 class StampSync:

@@ -18,14 +18,15 @@ from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from walker_ros import cdr, contract, robot_model, visualization
+from walker_ros import cdr, contract
 from walker_ros.nodes import stopping
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare, declare_names
 from walker_ros.nodes.spin import STEADY_CLOCK, run
-from walker_ros.perturbations import PerturbedWalker
-from walker_ros.walker_env import DT, Step
+from walker_ros.robot import robot_model, visualization
+from walker_ros.robot.perturbations import PerturbedWalker
+from walker_ros.robot.walker_env import DT, Step
 
 MODES = ("realtime", "lockstep")
 EPISODE_LOG_THROTTLE = {"realtime": 0.0, "lockstep": 10.0}  # s between episode log lines

@@ -11,16 +11,16 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from walker_ros import contract
-from walker_ros.agents.errors import ModelError
-from walker_ros.collection import EnvSpec
-from walker_ros.command_history import HistoryObservation
-from walker_ros.hardware import PRECISIONS
-from walker_ros.models import model_path
+from walker_ros.deployment.models import model_path
+from walker_ros.errors import ModelError
+from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.hardware import PRECISIONS
+from walker_ros.learning.recipes import RECIPES
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
-from walker_ros.recipes import RECIPES
-from walker_ros.walker_env import FALL_REWARD, EnvUnavailable, Stopped
+from walker_ros.robot.command_history import HistoryObservation
+from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 
 ALGORITHMS = ("td3", "qlearning", "mc")
 SOURCES = ("local", "ros")
@@ -208,8 +208,8 @@ class TrainerNode(Node):
         return model
 
     def _train_td3(self, envs, out: Path, stopped: Callable[[], bool]) -> Path:
-        from walker_ros.agents.td3 import TD3Config
-        from walker_ros.training import TrainConfig, train_td3
+        from walker_ros.learning.td3 import TD3Config
+        from walker_ros.learning.training import TrainConfig, train_td3
 
         cfg = TrainConfig(
             total_steps=self.total_steps,
@@ -253,7 +253,7 @@ class TrainerNode(Node):
         return model
 
     def _train_tabular(self, env, out: Path, stopped: Callable[[], bool]) -> Path:
-        from walker_ros.training import train_tabular
+        from walker_ros.learning.training import train_tabular
 
         try:
             return train_tabular(

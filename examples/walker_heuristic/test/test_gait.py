@@ -5,7 +5,7 @@ from rclpy.parameter import Parameter
 from walker_heuristic.gait import HeuristicGait, make_act
 
 from walker_ros import policy_node
-from walker_ros.evaluation import evaluate
+from walker_ros.evaluation.evaluate import evaluate
 
 
 def test_the_gait_walks_on_the_sim(ros):

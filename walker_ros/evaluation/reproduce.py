@@ -14,11 +14,11 @@ import json
 import sys
 from pathlib import Path
 
-from walker_ros.evaluation import evaluate
-from walker_ros.plot_cli import PlotError, plot, read_run
-from walker_ros.policies import load_act
-from walker_ros.training import train_tabular
-from walker_ros.walker_env import make_env
+from walker_ros.cli.plot import PlotError, plot, read_run
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.learning.training import train_tabular
+from walker_ros.robot.walker_env import make_env
 
 # Seed paper, tables 1-5 (mean and max return).
 PAPER = {

@@ -2,7 +2,7 @@
 
 Fixtures:
 
-- `ros`: a `walker_ros.harness.RosHarness`: a fresh context in a domain id of its own,
+- `ros`: a `walker_ros.testing.harness.RosHarness`: a fresh context in a domain id of its own,
   loopback discovery, an EventsExecutor; every node made with `ros.add` is destroyed at the
   end. `ros.run_episodes(policy, n)` runs a policy node or an `act(obs)` function on a sim
   and returns the `Evaluation` that `walker-ros evaluate` prints.
@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 import pytest
 
 if TYPE_CHECKING:
-    from walker_ros.harness import RosHarness
     from walker_ros.nodes.sim import SimNode
+    from walker_ros.testing.harness import RosHarness
 
 # Domains 10..99, moved along per test and per process so parallel runs do not meet.
 _domains = itertools.count(10 + (os.getpid() * 7) % 60)
@@ -43,7 +43,7 @@ def pytest_configure(config: pytest.Config) -> None:
 @pytest.fixture
 def ros() -> Iterator[RosHarness]:
     """Nodes in one process, isolated from every other test and process."""
-    from walker_ros.harness import RosHarness
+    from walker_ros.testing.harness import RosHarness
 
     with RosHarness(domain_id=next_domain_id()) as harness:
         yield harness

@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from walker_ros import contract
-from walker_ros.walker_env import DT, RobotState, Step, WalkerSim
+from walker_ros.robot.walker_env import DT, RobotState, Step, WalkerSim
 
 _SEED_SALT = 0x5EED_0BAD  # the perturbation RNG is apart from the env's own
 

@@ -17,15 +17,15 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from walker_ros.agents.errors import ModelError
-from walker_ros.agents.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
-from walker_ros.collection import Exploration, InlineCollector, WorkerCollector
-from walker_ros.command_history import CommandHistory, HistoryAct
-from walker_ros.evaluation import evaluate
-from walker_ros.hardware import choose_precision, cpu_name, precision_reason
-from walker_ros.perturbations import Conditions
-from walker_ros.walker_env import FALL_REWARD, EnvUnavailable
-from walker_ros.worker import Worker
+from walker_ros.errors import ModelError
+from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.learning.collection import Exploration, InlineCollector, WorkerCollector
+from walker_ros.learning.hardware import choose_precision, cpu_name, precision_reason
+from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
+from walker_ros.learning.worker import Worker
+from walker_ros.robot.command_history import CommandHistory, HistoryAct
+from walker_ros.robot.perturbations import Conditions
+from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable
 
 EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
 EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
@@ -68,13 +68,13 @@ class TrainConfig:
     TD3Config.critic_warmup). Ignored when resuming."""
     conditions: dict[str, str] = dataclasses.field(default_factory=dict)
     """Real-robot conditions for evaluation ({name: 'value' or 'low..high'}, see
-    walker_ros.perturbations); the training env is the caller's."""
+    walker_ros.robot.perturbations); the training env is the caller's."""
     curriculum_steps: int = 0
     """Envs with set_difficulty (PerturbedEnv) widen their conditions from nominal to full
     over this many steps (0: full from the start)."""
     precision: str = "auto"
     """'auto': bf16 autocast where the CPU multiplies bf16 natively (AMX, AVX-512 BF16), else
-    fp32; or 'fp32', 'bf16' (see walker_ros.hardware.choose_precision)."""
+    fp32; or 'fp32', 'bf16' (see walker_ros.learning.hardware.choose_precision)."""
     collect_in_worker: bool = True
     """With an env factory: a worker process steps the env while this one updates, and
     evaluations run in a third process (False: all in this process, as with Env objects)."""
@@ -410,7 +410,7 @@ def train_tabular(
     Like TD3 it resumes from OUT/checkpoint.npz, which it writes every `checkpoint_interval`
     episodes and when it ends (all episodes done or should_stop()); a resumed run appends to
     episodes.csv."""
-    from walker_ros.agents import tabular
+    from walker_ros.learning import tabular
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from walker_ros.command_history import HistoryObservation
-from walker_ros.perturbations import Conditions, PerturbedEnv
-from walker_ros.walker_env import FALL_REWARD, Stopped, make_env
-from walker_ros.worker import Worker
+from walker_ros.learning.worker import Worker
+from walker_ros.robot.command_history import HistoryObservation
+from walker_ros.robot.perturbations import Conditions, PerturbedEnv
+from walker_ros.robot.walker_env import FALL_REWARD, Stopped, make_env
 
 Actor = Callable[[np.ndarray], np.ndarray]
 

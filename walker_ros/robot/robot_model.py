@@ -31,7 +31,7 @@ from gymnasium.envs.box2d.bipedal_walker import (
 )
 
 from walker_ros import contract
-from walker_ros.walker_env import RobotState
+from walker_ros.robot.walker_env import RobotState
 
 ROBOT_NAME = "bipedal_walker"
 # The env sets these limits as literals in BipedalWalker.reset (tests read them off a live env).

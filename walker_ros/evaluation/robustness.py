@@ -1,6 +1,6 @@
 """`walker-ros robustness`: a policy against what real robots bring, row by row.
 
-A fixed suite: nominal, each condition of `walker_ros.perturbations` at two or three levels
+A fixed suite: nominal, each condition of `walker_ros.robot.perturbations` at two or three levels
 (the middle one is the level the targets name), and a combined row. Every row runs the same
 episodes (`evaluate` from one seed), so rows and policies compare on equal terms.
 """
@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 from tqdm import tqdm
 
-from walker_ros.evaluation import evaluate
-from walker_ros.perturbations import Conditions, observation_noise
-from walker_ros.policies import POLICIES, load_act
+from walker_ros.deployment.policies import POLICIES, load_act
+from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.robot.perturbations import Conditions, observation_noise
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,8 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from walker_ros import contract, robot_model
+from walker_ros import contract
+from walker_ros.robot import robot_model
 
 TERRAIN_NS, HULL_NS, LEGS_NS, LIDAR_NS, CONTACTS_NS = (
     "terrain",

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from walker_ros.walker_env import FPS, make_env
+from walker_ros.robot.walker_env import FPS, make_env
 
 Act = Callable[[np.ndarray], np.ndarray]
 

@@ -6,19 +6,19 @@ import argparse
 import importlib
 import sys
 
-from walker_ros.agents.errors import ModelError
+from walker_ros.errors import ModelError
 from walker_ros.executables import EXECUTABLES
 from walker_ros.nodes import entry
 
 # Tool verbs: module with add_arguments(parser) and main(args) -> exit code.
 TOOLS = {
-    "demo": "walker_ros.demo",
-    "evaluate": "walker_ros.evaluation",
-    "export": "walker_ros.export",
-    "robustness": "walker_ros.robustness",
-    "plot": "walker_ros.plot_cli",
-    "bag": "walker_ros.bag_cli",
-    "reproduce": "walker_ros.reproduce",
+    "demo": "walker_ros.cli.demo",
+    "evaluate": "walker_ros.evaluation.evaluate",
+    "export": "walker_ros.deployment.export",
+    "robustness": "walker_ros.evaluation.robustness",
+    "plot": "walker_ros.cli.plot",
+    "bag": "walker_ros.cli.bag",
+    "reproduce": "walker_ros.evaluation.reproduce",
 }
 
 

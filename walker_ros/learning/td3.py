@@ -1,7 +1,7 @@
 """TD3 (Fujimoto, van Hoof and Meger, 2018), read top to bottom as the paper's Algorithm 1.
 
 Networks, replay buffer, the update and save/load live here; the loop that feeds it experience
-is `walker_ros.training`. Plain torch and numpy, no ROS.
+is `walker_ros.learning.training`. Plain torch and numpy, no ROS.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from walker_ros.agents.errors import ModelError
+from walker_ros.errors import ModelError
 
 
 @dataclass

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from walker_ros.models import model_path
-from walker_ros.onnx_policy import INPUT_NAME, OUTPUT_NAME, OnnxActor, export_td3
+from walker_ros.deployment.models import model_path
+from walker_ros.deployment.onnx_policy import INPUT_NAME, OUTPUT_NAME, OnnxActor, export_td3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -3,15 +3,14 @@ nodes and the evaluation both come here, so they run the very same function."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from walker_ros.agents.errors import ModelError
-from walker_ros.models import model_path
+from walker_ros.contract import Act
+from walker_ros.deployment.models import model_path
+from walker_ros.errors import ModelError
 
-Act = Callable[[np.ndarray], np.ndarray]
 POLICIES = ("td3", "qlearning", "mc", "random", "onnx")
 
 
@@ -20,7 +19,7 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
     A `.onnx` file runs with onnxruntime whatever the learner (`onnx`: such a file, required);
     `random` takes no model.
 
-    Raises walker_ros.agents.errors.ModelError for a missing, corrupt or mismatched file.
+    Raises walker_ros.errors.ModelError for a missing, corrupt or mismatched file.
     """
     if policy == "random":
         if model:
@@ -31,7 +30,7 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, 4).astype(np.float32)
     if policy == "onnx" or str(model or "").endswith(".onnx"):
-        from walker_ros.onnx_policy import load_onnx
+        from walker_ros.deployment.onnx_policy import load_onnx
 
         if not model:
             raise ModelError("the onnx policy needs a model file (--model / -p model:=F.onnx)")
@@ -40,8 +39,8 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
     if policy == "td3":
         import torch
 
-        from walker_ros.agents.td3 import TD3, NumpyActor
-        from walker_ros.command_history import CommandHistory, HistoryAct
+        from walker_ros.learning.td3 import TD3, NumpyActor
+        from walker_ros.robot.command_history import CommandHistory, HistoryAct
 
         torch.set_num_threads(1)
         agent = TD3.load_policy(path)
@@ -51,7 +50,7 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
             raise ModelError(f"{path}: {err}") from None
         actor = NumpyActor(agent.actor)
         return HistoryAct(actor, length) if length else actor
-    from walker_ros.agents.tabular import MonteCarlo, QLearning
+    from walker_ros.learning.tabular import MonteCarlo, QLearning
 
     if policy == "qlearning":
         return QLearning.load(path).act

@@ -18,9 +18,11 @@ from xml.etree import ElementTree
 import numpy as np
 from sensor_msgs.msg import LaserScan
 
-from walker_ros import contract, robot_model
-from walker_ros.robot_model import Transform
-from walker_ros.walker_env import RobotState, WalkerSim
+from walker_ros import contract
+from walker_ros.contract import Act
+from walker_ros.robot import robot_model
+from walker_ros.robot.robot_model import Transform
+from walker_ros.robot.walker_env import RobotState, WalkerSim
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -149,11 +151,8 @@ def draw(
     ax.set_ylabel("odom z (m)")
 
 
-def walk(steps: int, seed: int = 0, policy: str = "td3") -> tuple[WalkerSim, RobotState]:
-    """The walker after `steps` physics steps of the shipped `policy`, from reset(seed)."""
-    from walker_ros.policies import load_act
-
-    act = load_act(policy)
+def walk(steps: int, act: Act, seed: int = 0) -> tuple[WalkerSim, RobotState]:
+    """The walker after `steps` physics steps of `act`, from reset(seed)."""
     sim = WalkerSim()
     step = sim.reset(seed=seed)
     for _ in range(steps):
@@ -161,14 +160,15 @@ def walk(steps: int, seed: int = 0, policy: str = "td3") -> tuple[WalkerSim, Rob
     return sim, step.state
 
 
-def screenshot(path: Path, steps: int = 120, seed: int = 0) -> Path:
-    """Draw the walker of step `steps` (TD3, seed `seed`) with its scan into `path` (PNG)."""
+def screenshot(path: Path, act: Act, steps: int = 120, seed: int = 0) -> Path:
+    """Draw the walker of step `steps` of `act` (a TD3 walk, seed `seed`) with its scan into
+    `path` (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    sim, state = walk(steps, seed)
+    sim, state = walk(steps, act, seed)
     scan = contract.to_messages(state, contract.stamp(steps + 1)).scan
     x = state.hull_position[0]
     fig, ax = plt.subplots(figsize=(8, 4.2), dpi=120)

@@ -17,10 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from walker_ros.agents.errors import ModelError
-from walker_ros.command_history import CommandHistory, HistoryAct
-from walker_ros.contract import ACT_DIM
-from walker_ros.policies import Act
+from walker_ros.contract import ACT_DIM, Act
+from walker_ros.errors import ModelError
+from walker_ros.robot.command_history import CommandHistory, HistoryAct
 
 INPUT_NAME, OUTPUT_NAME = "obs", "action"
 
@@ -86,7 +85,7 @@ def export_td3(model: str | Path, out: str | Path) -> Path:
     """Write the actor of a walker_ros TD3 model file as ONNX (`obs` -> `action`)."""
     import torch
 
-    from walker_ros.agents.td3 import TD3
+    from walker_ros.learning.td3 import TD3
 
     actor = TD3.load_policy(model).actor.eval()
     out = Path(out)

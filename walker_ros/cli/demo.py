@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from walker_ros.evaluation import evaluate_through_ros
-from walker_ros.models import default_model
-from walker_ros.policies import POLICIES, load_act
+from walker_ros.deployment.models import default_model
+from walker_ros.deployment.policies import POLICIES, load_act
+from walker_ros.evaluation.evaluate import evaluate_through_ros
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,7 +68,7 @@ GIF_EVERY = 2  # physics steps per GIF frame: 25 frames/s, played in real time
 
 def write_gif(args: argparse.Namespace, steps: int, actions: list) -> int:
     """The first episode as a GIF: its actions replayed through the env's renderer."""
-    from walker_ros import render  # pygame and Pillow only when a GIF is asked for
+    from walker_ros.robot import render  # pygame and Pillow only when a GIF is asked for
 
     try:
         frames = render.render_episode(actions, args.seed, args.hardcore, args.gif, every=GIF_EVERY)

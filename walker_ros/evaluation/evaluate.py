@@ -12,42 +12,15 @@ import json
 import os
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm import tqdm
 
 from walker_ros import contract
-from walker_ros.perturbations import Conditions, PerturbationError, PerturbedWalker
-from walker_ros.policies import POLICIES, Act, load_act
-
-
-@dataclass
-class Evaluation:
-    """Per-episode results and their summary."""
-
-    returns: list[float] = field(default_factory=list)
-    outcomes: list[str] = field(default_factory=list)
-    steps: list[int] = field(default_factory=list)
-
-    def add(self, episode_return: float, outcome: str, steps: int) -> None:
-        self.returns.append(float(episode_return))
-        self.outcomes.append(outcome)
-        self.steps.append(int(steps))
-
-    def summary(self) -> dict:
-        r = np.array(self.returns)
-        n = len(r)
-        return {
-            "mean": float(r.mean()),
-            "std": float(r.std()),
-            "min": float(r.min()),
-            "max": float(r.max()),
-            "fall_rate": self.outcomes.count("fell") / n,
-            "finish_rate": self.outcomes.count("finished") / n,
-            "episodes": n,
-            "returns": self.returns,
-        }
+from walker_ros.contract import Act
+from walker_ros.deployment.policies import POLICIES, load_act
+from walker_ros.evaluation.results import Evaluation
+from walker_ros.robot.perturbations import Conditions, PerturbationError, PerturbedWalker
 
 
 def sensed(step) -> np.ndarray:
@@ -95,9 +68,9 @@ def evaluate_through_ros(
     conditions: Conditions | None = None,
 ) -> Evaluation:
     """Run the sim node and the policy node in lockstep (one process, own context)."""
-    from walker_ros.harness import RosHarness
     from walker_ros.nodes.conditions import PREFIX
     from walker_ros.nodes.policy import policy_node
+    from walker_ros.testing.harness import RosHarness
 
     namespace = f"/walker_ros_eval_{os.getpid()}"  # other walkers in this domain stay apart
     params = {  # [low, high] as floats: exact, whatever the value

@@ -18,11 +18,11 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from walker_ros import contract
-from walker_ros.evaluation import Evaluation
+from walker_ros.contract import Act
+from walker_ros.evaluation.results import Evaluation
 from walker_ros.nodes.policy import PolicyNode, policy_node
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import STEADY_CLOCK, keep_discovery_local, spin_until_done
-from walker_ros.policies import Act
 
 N = TypeVar("N", bound=Node)
 OnEpisode = Callable[[int, float, str, int], None]

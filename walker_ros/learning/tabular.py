@@ -21,8 +21,8 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from walker_ros.agents.errors import ModelError
-from walker_ros.walker_env import EnvUnavailable, Stopped
+from walker_ros.errors import ModelError
+from walker_ros.robot.walker_env import EnvUnavailable, Stopped
 
 OBS_DIM = 24
 ACT_DIM = 4

@@ -1,0 +1,92 @@
+"""The layout shows the architecture: sub-packages by layer with no import cycles, learning
+and the simulated robot free of nodes, and the public API where users import it."""
+
+from __future__ import annotations
+
+import ast
+from importlib.metadata import entry_points
+from pathlib import Path
+
+import walker_ros
+from walker_ros.executables import EXECUTABLES
+
+PACKAGE = Path(walker_ros.__file__).parent
+# What a layer may not import (walker_ros modules by prefix, or other packages).
+FORBIDDEN = {
+    "walker_ros.robot": ("walker_ros.learning", "walker_ros.deployment", "walker_ros.nodes"),
+    "walker_ros.learning": ("walker_ros.nodes", "walker_ros.testing", "walker_ros.cli", "rclpy"),
+    "walker_ros.deployment": ("walker_ros.nodes", "walker_ros.testing", "walker_ros.cli"),
+    "walker_ros.bags": ("walker_ros.nodes", "walker_ros.learning", "walker_ros.testing"),
+}
+
+
+def module_name(path: Path) -> str:
+    name = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return name.removesuffix(".__init__")
+
+
+def imports(path: Path) -> set[str]:
+    """Every module `path` imports, at the top or inside a function."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            found.add(node.module)
+            found |= {f"{node.module}.{alias.name}" for alias in node.names}
+        elif isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    graph = {module_name(p): imports(p) for p in PACKAGE.rglob("*.py")}
+    return {
+        module: {d for d in deps if d in graph and d != module and not module.startswith(d + ".")}
+        for module, deps in graph.items()
+    }
+
+
+def test_no_module_imports_itself_through_others():
+    graph = import_graph()
+    state: dict[str, str] = {}
+
+    def visit(module: str, path: list[str]) -> None:
+        state[module] = "open"
+        for dep in sorted(graph[module]):
+            assert state.get(dep) != "open", " -> ".join([*path, module, dep])
+            if dep not in state:
+                visit(dep, [*path, module])
+        state[module] = "done"
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [])
+
+
+def test_each_layer_leaves_the_ones_above_it_alone():
+    for path in PACKAGE.rglob("*.py"):
+        module = module_name(path)
+        for layer, forbidden in FORBIDDEN.items():
+            if module == layer or module.startswith(layer + "."):
+                bad = {
+                    i
+                    for i in imports(path)
+                    if i.split(".")[0] in forbidden or i.startswith(forbidden)
+                }
+                assert not bad, f"{module} imports {sorted(bad)}"
+
+
+def test_the_public_api_is_where_users_import_it():
+    from walker_ros.ros_env import RosWalkerEnv
+    from walker_ros.testing import ros, walker_sim
+
+    assert callable(walker_ros.policy_node) and callable(walker_ros.run_policy)
+    assert walker_ros.PolicyNode.__name__ == "PolicyNode"
+    assert RosWalkerEnv.__module__ == "walker_ros.ros_env"
+    assert callable(ros) and callable(walker_sim)
+    (plugin,) = [ep for ep in entry_points(group="pytest11") if ep.name == "walker_ros"]
+    assert plugin.value == "walker_ros.testing"
+    scripts = {ep.name: ep.value for ep in entry_points(group="console_scripts")}
+    assert scripts["walker-ros"] == "walker_ros.cli:main"
+    assert {name: scripts[name] for name in EXECUTABLES} == {
+        name: f"walker_ros.nodes.entry:{name}" for name in EXECUTABLES
+    }
