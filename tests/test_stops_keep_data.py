@@ -8,6 +8,7 @@ from __future__ import annotations
 import random
 import signal
 import time
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -23,12 +24,21 @@ REPEATS = 20
 SIM_LEFT_DEADLINE = 5.0  # s from the sims' exit to the trainer's, not counting CPU waits
 
 
-def signal_twice(process: Process, rng: random.Random) -> int:
-    """SIGINT, then 10-50 ms later SIGINT or SIGTERM (the group's and launch's); the exit code."""
-    process.proc.send_signal(signal.SIGINT)
-    time.sleep(rng.uniform(0.01, 0.05))
-    process.proc.send_signal(rng.choice([signal.SIGINT, signal.SIGTERM]))
-    return process.proc.wait(timeout=60)
+def stopped_twice(process: Process, under_way, rng: random.Random, label: str) -> str:
+    """Once `under_way()`, a random moment later: SIGINT, then 10-50 ms later SIGINT or
+    SIGTERM (the group's and launch's). Asserts a clean exit; returns the output."""
+    try:
+        assert under_way(), f"{label}\n{process.output()}"
+        time.sleep(rng.uniform(0.0, 0.5))
+        process.proc.send_signal(signal.SIGINT)
+        time.sleep(rng.uniform(0.01, 0.05))
+        process.proc.send_signal(rng.choice([signal.SIGINT, signal.SIGTERM]))
+        code = process.proc.wait(timeout=60)
+    finally:
+        process.stop(signal.SIGKILL)
+    output = process.output()
+    assert code == 0 and "Traceback" not in output, f"{label}: exit {code}\n{output}"
+    return output
 
 
 def test_two_signals_to_the_recorder_leave_a_complete_bag_every_time(tmp_path):
@@ -44,16 +54,12 @@ def test_two_signals_to_the_recorder_leave_a_complete_bag_every_time(tmp_path):
             recorder = Process(
                 ["recorder", "--ros-args", "-p", f"output:={out}"], domain_id, tmp_path
             )
-            try:
-                assert recorder.wait_for("ready", timeout=60), recorder.output()
-                recording = wait_for_bag(out, tmp_path, lambda b: bags.info(b).messages > 0)
-                assert recording, recorder.output()
-                time.sleep(rng.uniform(0.0, 0.5))
-                code = signal_twice(recorder, rng)
-            finally:
-                recorder.stop(signal.SIGKILL)
-            output = recorder.output()
-            assert code == 0 and "Traceback" not in output, f"run {run}: exit {code}\n{output}"
+
+            def recording(recorder=recorder, out=out) -> bool:
+                ready = recorder.wait_for("ready", timeout=60)
+                return ready and wait_for_bag(out, tmp_path, lambda b: bags.info(b).messages > 0)
+
+            output = stopped_twice(recorder, recording, rng, f"run {run}")
             assert (out / "metadata.yaml").is_file(), f"run {run}\n{output}"
             info = bags.info(out)
             with AnyReader([out]) as reader:
@@ -81,14 +87,8 @@ def test_two_signals_to_the_trainer_leave_a_fresh_checkpoint_every_time(tmp_path
         out = tmp_path / f"run_{run}"
         parallel = "parallel:=true" if run % 2 else "parallel:=false"
         trainer = Process(trainer_args(out, parallel), domain_id, tmp_path)
-        try:
-            assert trainer.wait_for("episode 0:", timeout=120), trainer.output()
-            time.sleep(rng.uniform(0.0, 1.0))
-            code = signal_twice(trainer, rng)
-        finally:
-            trainer.stop(signal.SIGKILL)
-        output = trainer.output()
-        assert code == 0 and "Traceback" not in output, f"run {run}: exit {code}\n{output}"
+        learning = partial(trainer.wait_for, "episode 0:", timeout=120)
+        output = stopped_twice(trainer, learning, rng, f"run {run}")
         assert checkpoint_step(out) > 0, f"run {run}\n{output}"
 
 

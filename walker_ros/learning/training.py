@@ -186,210 +186,255 @@ def train_td3(
     vector env), or a picklable factory of Envs such as EnvSpec: with cfg.collect_in_worker a
     worker process steps that env while this one updates, and another runs the evaluations.
     """
-    torch.set_num_threads(cfg.torch_threads)
-    torch.set_flush_denormal(True)  # subnormal Adam state is slow on CPU
-    out = Path(cfg.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    precision = choose_precision(cfg.precision)
-    agent_cfg = dataclasses.replace(agent_cfg or TD3Config(), bf16=precision == "bf16")
-    log(f"precision {precision} on {cpu_name()} ({precision_reason(precision)})")
-    in_worker = callable(env) and cfg.collect_in_worker
-    envs = (
-        None if in_worker else [env()] if callable(env) else env if isinstance(env, list) else [env]
-    )
-    probe = env() if in_worker else envs[0]
-    agent = TD3(probe.observation_space.shape[0], probe.action_space.shape[0], agent_cfg, cfg.seed)
-    if in_worker:
-        probe.close()
-    history = CommandHistory.length_for(agent.obs_dim)
-    step, episode, updates_done = 0, 0, 0
-    checkpoint = out / "checkpoint.pt"
-    if checkpoint.exists():
-        state = load_tensors(checkpoint)
-        agent.load_training_state(state["agent"])
-        step, episode = int(state["step"]), int(state["episode"])
-        updates_done = int(state.get("updates_done", max(0, step - agent.config.learning_starts)))
-        log(f"resumed from {checkpoint} at step {step}, episode {episode}")
-    else:
+    run = _TD3Run(env, cfg, agent_cfg, log, on_episode)
+    try:
+        run.learn(should_stop)
+    finally:
+        run.close()
+    return run.finish()
+
+
+class _TD3Run:
+    """One call of train_td3: the learner, its logs and the processes that serve it."""
+
+    def __init__(self, env, cfg: TrainConfig, agent_cfg, log, on_episode):
+        torch.set_num_threads(cfg.torch_threads)
+        torch.set_flush_denormal(True)  # subnormal Adam state is slow on CPU
+        self.cfg, self.log, self.on_episode = cfg, log, on_episode
+        self.out = Path(cfg.out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.checkpoint = self.out / "checkpoint.pt"
+        precision = choose_precision(cfg.precision)
+        agent_cfg = dataclasses.replace(agent_cfg or TD3Config(), bf16=precision == "bf16")
+        log(f"precision {precision} on {cpu_name()} ({precision_reason(precision)})")
+        self.in_worker = callable(env) and cfg.collect_in_worker
+        envs = None
+        if not self.in_worker:
+            envs = [env()] if callable(env) else env if isinstance(env, list) else [env]
+        probe = env() if self.in_worker else envs[0]
+        obs_dim, act_dim = probe.observation_space.shape[0], probe.action_space.shape[0]
+        if self.in_worker:
+            probe.close()
+        self.agent = TD3(obs_dim, act_dim, agent_cfg, cfg.seed)
+        self.history = CommandHistory.length_for(self.agent.obs_dim)
+        self.step, self.episode, self.updates_done = self._resume_or_start()
+        self._write_config(precision)
+        self.episodes_log = _CsvLog(self.out / "episodes.csv", EPISODE_FIELDS)
+        self.evals_log = _CsvLog(self.out / "evals.csv", EVAL_FIELDS)
+        evals = _read_csv(self.out / "evals.csv")
+        self.best_mean = max((float(r["mean"]) for r in evals), default=-np.inf)
+        self.start_time, self.start_step = time.perf_counter(), self.step
+        exploration = Exploration(
+            self.agent.act_dim,
+            self.agent.config.exploration_noise,
+            0 if cfg.init_policy else self.agent.config.learning_starts,  # random steps
+            cfg.curriculum_steps,
+        )
+        if self.in_worker:
+            self.collector = WorkerCollector(env, 1, exploration, cfg.seed, self.step, self.episode)
+            self.chunk_steps = cfg.sync_interval
+        else:
+            self.collector = InlineCollector(envs, exploration, cfg.seed, self.step, self.episode)
+            self.chunk_steps = len(envs)
+        self.evaluator = _Evaluator(self.in_worker and cfg.eval_interval > 0)
+        self.spans = dict(cfg.conditions)
+        self.solved = (self.out / "solved.json").exists()
+        self.lost: EnvUnavailable | None = None
+        self.losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
+        # On a terminal only (disable=None): steps/s, elapsed, remaining, the last evaluation.
+        self.bar = tqdm(
+            total=cfg.total_steps, initial=self.step, unit="step", disable=None, file=sys.stderr
+        )
+
+    def _resume_or_start(self) -> tuple[int, int, int]:
+        """(step, episode, updates done): from the checkpoint, or a fresh run's start (an
+        initial actor, a dataset and its offline updates)."""
+        cfg, agent = self.cfg, self.agent
+        if self.checkpoint.exists():
+            state = load_tensors(self.checkpoint)
+            agent.load_training_state(state["agent"])
+            step, episode = int(state["step"]), int(state["episode"])
+            done = int(state.get("updates_done", max(0, step - agent.config.learning_starts)))
+            self.log(f"resumed from {self.checkpoint} at step {step}, episode {episode}")
+            return step, episode, done
         if cfg.init_policy:
             agent.start_from(TD3.load_policy(cfg.init_policy), cfg.init_policy)
-            log(f"actor starts from {cfg.init_policy}")
+            self.log(f"actor starts from {cfg.init_policy}")
         if cfg.dataset:
             n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
-            log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
+            self.log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
             for _ in range(cfg.offline_updates):
                 agent.update()
-    (out / "config.json").write_text(
-        json.dumps(
-            {
-                "train": dataclasses.asdict(cfg),
-                "td3": dataclasses.asdict(agent.config),
-                "precision": precision,
-                "cpu": cpu_name(),
-            },
-            indent=2,
-        )
-    )
-    episodes_log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
-    evals_log = _CsvLog(out / "evals.csv", EVAL_FIELDS)
-    best_mean = max((float(r["mean"]) for r in _read_csv(out / "evals.csv")), default=-np.inf)
-    start_time, start_step = time.perf_counter(), step
-    exploration = Exploration(
-        agent.act_dim,
-        agent.config.exploration_noise,
-        0 if cfg.init_policy else agent.config.learning_starts,  # random steps
-        cfg.curriculum_steps,
-    )
-    if in_worker:
-        collector = WorkerCollector(env, 1, exploration, cfg.seed, step, episode)
-        chunk_steps = cfg.sync_interval
-    else:
-        collector = InlineCollector(envs, exploration, cfg.seed, step, episode)
-        chunk_steps = len(envs)
-    evaluator = _Evaluator(in_worker and cfg.eval_interval > 0)
-    spans = dict(cfg.conditions)
-    solved = (out / "solved.json").exists()
+        return 0, 0, 0
 
-    def save_checkpoint() -> None:
-        # Between chunks; an episode in progress is not replayed on resume.
-        state = {"agent": agent.training_state(), "step": step, "episode": episode}
-        save_tensors({**state, "updates_done": updates_done}, checkpoint)
+    def _write_config(self, precision: str) -> None:
+        record = {
+            "train": dataclasses.asdict(self.cfg),
+            "td3": dataclasses.asdict(self.agent.config),
+            "precision": precision,
+            "cpu": cpu_name(),
+        }
+        (self.out / "config.json").write_text(json.dumps(record, indent=2))
 
-    def snapshot():
-        """The actor as it is now, acting on a plain env (it keeps its own command history)."""
-        actor = NumpyActor(agent.actor)  # fast at batch size 1, and picklable
-        return HistoryAct(actor, history) if history else actor
-
-    def request_chunk() -> None:
-        # The collector's envs already append the command history to the observation; inline,
-        # the live networks act.
-        actor = NumpyActor(agent.actor) if in_worker else agent.predict
-        collector.request(actor, min(chunk_steps, cfg.total_steps - step))
-
-    def on_evaluated(job: dict, summary: dict) -> None:
-        nonlocal best_mean, solved
-        if job["kind"] == "target":
-            log(f"step {job['step']}: {summary['episodes']}-episode check {summary['mean']:.1f}")
-            if summary["mean"] >= cfg.target_return and not solved:
-                solved = True
-                save_tensors(job["policy"], out / "solved.pt")
-                record = {k: job[k] for k in ("step", "episode", "wall_s")}
-                record |= {k: v for k, v in summary.items() if k != "returns"}
-                record["checked_wall_s"] = round(time.perf_counter() - start_time, 1)
-                (out / "solved.json").write_text(json.dumps(record, indent=2))
-            return
-        evals_log.write(
-            {k: job[k] for k in ("step", "episode", "wall_s")}
-            | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
-        )
-        log(f"step {job['step']}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
-        bar.set_postfix_str(f"eval {summary['mean']:.1f}")
-        if summary["mean"] > best_mean:
-            best_mean = summary["mean"]
-            save_tensors(job["policy"], out / "best.pt")
-        if cfg.target_return is not None and summary["mean"] >= cfg.target_return and not solved:
-            act = job["act"]
-            evaluator.submit(
-                {**job, "kind": "target"},
-                act,
-                cfg.target_episodes,
-                cfg.target_seed,
-                cfg.hardcore,
-                spans,
-            )
-
-    lost: EnvUnavailable | None = None
-    losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
-    # On a terminal only (disable=None): steps/s, elapsed, remaining, the last evaluation.
-    bar = tqdm(total=cfg.total_steps, initial=step, unit="step", disable=None, file=sys.stderr)
-    try:
-        if step < cfg.total_steps and not solved:
-            request_chunk()
-        while step < cfg.total_steps and not solved:
-            # One update per transition in the buffer past learning_starts; in the worker
-            # mode these overlap the collection of the next chunk.
-            for _ in range(max(0, step - agent.config.learning_starts) - updates_done):
-                for name, value in agent.update().items():
-                    losses[name].append(value)
-                updates_done += 1
+    def learn(self, should_stop: Callable[[], bool]) -> None:
+        """Collect chunks and learn from them until the run ends (see train_td3)."""
+        cfg = self.cfg
+        if self.step < cfg.total_steps and not self.solved:
+            self._request_chunk()
+        while self.step < cfg.total_steps and not self.solved:
+            self._update_to(self.step)  # in the worker mode these overlap the collection
             try:
-                chunk = collector.result(should_stop)
+                chunk = self.collector.result(should_stop)
             except EnvUnavailable as err:
-                log(f"step {step}: {err}; training ends with a checkpoint")
-                lost = err
+                self.log(f"step {self.step}: {err}; training ends with a checkpoint")
+                self.lost = err
                 break
             if chunk is None:  # a stop while the envs were still collecting
                 break
-            before = step
-            for obs, action, reward, next_obs, terminated, outcome in zip(
-                chunk.obs,
-                chunk.actions,
-                chunk.rewards,
-                chunk.next_obs,
-                chunk.terminated,
-                chunk.outcomes,
-            ):
-                if cfg.fall_reward is not None and outcome == "fell":
-                    reward += cfg.fall_reward - FALL_REWARD  # only the fall's part changes
-                agent.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
-            step += len(chunk)
+            before = self.step
+            self._add(chunk)
             stopping = should_stop()
-            if step < cfg.total_steps and not stopping:
-                request_chunk()
-            wall = time.perf_counter() - start_time
-            for row in chunk.episodes:
-                row |= {
-                    "wall_s": round(wall, 1),
-                    "steps_per_s": round((step - start_step) / max(wall, 1e-9), 1),
-                    **{k: float(np.mean(v)) if v else float("nan") for k, v in losses.items()},
-                }
-                losses = {k: [] for k in losses}
-                episodes_log.write(row)
-                if on_episode is not None:
-                    on_episode(row)
-                episode = row["episode"] + 1
-            bar.update(step - bar.n)
-            if _crossed(before, step, cfg.eval_interval):
-                act = snapshot()
-                job = {
-                    "kind": "eval",
-                    "step": step,
-                    "episode": episode,
-                    "wall_s": round(wall, 1),
-                    "policy": agent.policy_state(),
-                    "act": act,
-                }
-                evaluator.submit(job, act, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore, spans)
-            for job, summary in [] if stopping else evaluator.ready():
-                on_evaluated(job, summary)
-            if _crossed(before, step, cfg.checkpoint_interval):
-                save_checkpoint()
-            if _crossed(before, step, cfg.snapshot_interval):
-                (out / "snapshots").mkdir(exist_ok=True)
-                save_tensors(agent.policy_state(), out / f"snapshots/actor_{step:07d}.pt")
-                target = agent.policy_state(target=True)
-                save_tensors(target, out / f"snapshots/target_{step:07d}.pt")
+            if self.step < cfg.total_steps and not stopping:
+                self._request_chunk()
+            self._log_episodes(chunk.episodes)
+            self._evaluate_and_keep(before, stopping)
             if stopping:
                 break
-        if step >= cfg.total_steps:
-            for _ in range(max(0, step - agent.config.learning_starts) - updates_done):
-                agent.update()
-                updates_done += 1
-            while finished := evaluator.ready(wait=True):  # a check can follow an evaluation
+        if self.step >= cfg.total_steps:
+            self._update_to(self.step)
+            while finished := self.evaluator.ready(wait=True):  # a check can follow an eval
                 for job, summary in finished:
-                    on_evaluated(job, summary)
-    finally:
-        collector.close()
-        evaluator.close()
-        bar.close()
-    save_checkpoint()
-    if step >= cfg.total_steps or solved:
-        save_tensors(agent.policy_state(), out / "final.pt")
-    episodes_log.close()
-    evals_log.close()
-    if lost is not None:
-        raise lost
-    return agent
+                    self._on_evaluated(job, summary)
+
+    def _update_to(self, step: int) -> None:
+        """One update per transition in the buffer past learning_starts."""
+        for _ in range(max(0, step - self.agent.config.learning_starts) - self.updates_done):
+            for name, value in self.agent.update().items():
+                self.losses[name].append(value)
+            self.updates_done += 1
+
+    def _request_chunk(self) -> None:
+        # The collector's envs already append the command history to the observation; inline,
+        # the live networks act.
+        actor = NumpyActor(self.agent.actor) if self.in_worker else self.agent.predict
+        self.collector.request(actor, min(self.chunk_steps, self.cfg.total_steps - self.step))
+
+    def _add(self, chunk) -> None:
+        """The chunk's transitions into the buffer, the fall reward replaced for training."""
+        for obs, action, reward, next_obs, terminated, outcome in zip(
+            chunk.obs,
+            chunk.actions,
+            chunk.rewards,
+            chunk.next_obs,
+            chunk.terminated,
+            chunk.outcomes,
+        ):
+            if self.cfg.fall_reward is not None and outcome == "fell":
+                reward += self.cfg.fall_reward - FALL_REWARD  # only the fall's part changes
+            self.agent.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+        self.step += len(chunk)
+
+    def _log_episodes(self, episodes: list[dict]) -> None:
+        wall = time.perf_counter() - self.start_time
+        for row in episodes:
+            row |= {
+                "wall_s": round(wall, 1),
+                "steps_per_s": round((self.step - self.start_step) / max(wall, 1e-9), 1),
+                **{k: float(np.mean(v)) if v else float("nan") for k, v in self.losses.items()},
+            }
+            self.losses = {k: [] for k in self.losses}
+            self.episodes_log.write(row)
+            if self.on_episode is not None:
+                self.on_episode(row)
+            self.episode = row["episode"] + 1
+        self.bar.update(self.step - self.bar.n)
+
+    def _evaluate_and_keep(self, before: int, stopping: bool) -> None:
+        """What falls due between step `before` and now: an evaluation, the finished ones
+        (not while stopping), a checkpoint, snapshots."""
+        cfg, step = self.cfg, self.step
+        if _crossed(before, step, cfg.eval_interval):
+            act = self._snapshot()
+            job = {
+                "kind": "eval",
+                "step": step,
+                "episode": self.episode,
+                "wall_s": round(time.perf_counter() - self.start_time, 1),
+                "policy": self.agent.policy_state(),
+                "act": act,
+            }
+            self.evaluator.submit(
+                job, act, cfg.eval_episodes, cfg.eval_seed, cfg.hardcore, self.spans
+            )
+        for job, summary in [] if stopping else self.evaluator.ready():
+            self._on_evaluated(job, summary)
+        if _crossed(before, step, cfg.checkpoint_interval):
+            self._save_checkpoint()
+        if _crossed(before, step, cfg.snapshot_interval):
+            (self.out / "snapshots").mkdir(exist_ok=True)
+            save_tensors(self.agent.policy_state(), self.out / f"snapshots/actor_{step:07d}.pt")
+            target = self.agent.policy_state(target=True)
+            save_tensors(target, self.out / f"snapshots/target_{step:07d}.pt")
+
+    def _snapshot(self):
+        """The actor as it is now, acting on a plain env (it keeps its own command history)."""
+        actor = NumpyActor(self.agent.actor)  # fast at batch size 1, and picklable
+        return HistoryAct(actor, self.history) if self.history else actor
+
+    def _on_evaluated(self, job: dict, summary: dict) -> None:
+        cfg = self.cfg
+        if job["kind"] == "target":
+            self.log(
+                f"step {job['step']}: {summary['episodes']}-episode check {summary['mean']:.1f}"
+            )
+            if summary["mean"] >= cfg.target_return and not self.solved:
+                self.solved = True
+                save_tensors(job["policy"], self.out / "solved.pt")
+                record = {k: job[k] for k in ("step", "episode", "wall_s")}
+                record |= {k: v for k, v in summary.items() if k != "returns"}
+                record["checked_wall_s"] = round(time.perf_counter() - self.start_time, 1)
+                (self.out / "solved.json").write_text(json.dumps(record, indent=2))
+            return
+        self.evals_log.write(
+            {k: job[k] for k in ("step", "episode", "wall_s")}
+            | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+        )
+        self.log(f"step {job['step']}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
+        self.bar.set_postfix_str(f"eval {summary['mean']:.1f}")
+        if summary["mean"] > self.best_mean:
+            self.best_mean = summary["mean"]
+            save_tensors(job["policy"], self.out / "best.pt")
+        if (
+            cfg.target_return is not None
+            and summary["mean"] >= cfg.target_return
+            and not self.solved
+        ):
+            check = {**job, "kind": "target"}
+            self.evaluator.submit(
+                check, job["act"], cfg.target_episodes, cfg.target_seed, cfg.hardcore, self.spans
+            )
+
+    def _save_checkpoint(self) -> None:
+        # Between chunks; an episode in progress is not replayed on resume.
+        state = {"agent": self.agent.training_state(), "step": self.step, "episode": self.episode}
+        save_tensors({**state, "updates_done": self.updates_done}, self.checkpoint)
+
+    def close(self) -> None:
+        self.collector.close()
+        self.evaluator.close()
+        self.bar.close()
+
+    def finish(self) -> TD3:
+        """The checkpoint (and final.pt when the run is over), the logs closed; a lost env is
+        raised now."""
+        self._save_checkpoint()
+        if self.step >= self.cfg.total_steps or self.solved:
+            save_tensors(self.agent.policy_state(), self.out / "final.pt")
+        self.episodes_log.close()
+        self.evals_log.close()
+        if self.lost is not None:
+            raise self.lost
+        return self.agent
 
 
 def train_tabular(
