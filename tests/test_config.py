@@ -84,3 +84,22 @@ def test_the_robust_recipe_file_starts_the_trainer_as_the_shipped_model_trained(
     shipped = TD3.load_policy(model_path("td3", "robust"))
     assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
     assert [shipped.actor.fc1.out_features, shipped.actor.fc2.out_features] == trainer.hidden
+
+
+@pytest.mark.parametrize("params_context", ["train_hardcore_td3.yaml"], indirect=True)
+def test_the_hardcore_recipe_file_starts_the_trainer_as_its_recorded_run(params_context):
+    context, nodes = params_context
+    trainer = TrainerNode(context=context)
+    nodes.append(trainer)
+    record = json.loads((CONFIG.parent / "docs/td3_hardcore_run/config.json").read_text())
+    train, td3 = record["train"], record["td3"]
+    assert trainer.hardcore is train["hardcore"] is True
+    assert (trainer.hidden, trainer.batch_size) == (td3["hidden"], td3["batch_size"])
+    assert (trainer.actor_lr, trainer.critic_warmup) == (td3["actor_lr"], td3["critic_warmup"])
+    assert trainer.fall_reward == train["fall_reward"]
+    assert (trainer.total_steps, trainer.seed) == (train["total_steps"], train["seed"])
+    intervals = ("checkpoint_interval", "snapshot_interval", "eval_interval", "eval_episodes")
+    assert all(getattr(trainer, name) == train[name] for name in intervals)
+    assert model_path("td3", trainer.init_policy).name == Path(train["init_policy"]).name
+    shipped = TD3.load_policy(model_path("td3", trainer.init_policy))
+    assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
