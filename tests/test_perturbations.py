@@ -332,6 +332,17 @@ def test_robustness_runs_the_rows_of_the_named_conditions(capsys, tmp_path):
     assert "unknown condition 'gravity'" in capsys.readouterr().err
 
 
+def test_robustness_rows_run_on_the_hardcore_terrain_when_asked(capsys):
+    argv = ["robustness", "--policy", "td3", "--model", "nominal", "--episodes", "2"]
+    argv += ["--condition", "nominal", "--jobs", "1", "--json"]
+    assert cli.main([*argv, "--hardcore"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    (row,) = result["policies"]["td3 (nominal)"]
+    assert result["hardcore"] is True
+    hardcore = evaluate(load_act("td3", "nominal"), 2, seed=0, hardcore=True)
+    assert row["returns"] == hardcore.returns != evaluate(load_act("td3", "nominal"), 2, 0).returns
+
+
 def test_the_shipped_robust_model_reads_its_commands_and_agrees_through_ros(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
     act = load_act("td3", "robust")

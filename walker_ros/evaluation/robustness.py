@@ -70,10 +70,14 @@ SUITE = (
 CONDITION_NAMES = tuple(dict.fromkeys(r.condition for r in SUITE))  # in suite order
 
 
-def run_row(policy: str, model: str | None, row: Row, episodes: int, seed: int) -> dict:
-    """One row's summary (a fresh policy: its command history starts empty)."""
+def run_row(
+    policy: str, model: str | None, row: Row, episodes: int, seed: int, hardcore: bool = False
+) -> dict:
+    """One row's summary (a fresh policy: its command history starts empty), on the normal
+    or the hardcore terrain."""
     act = load_act(policy, model, seed)
-    summary = evaluate(act, episodes, seed, conditions=Conditions.parse(row.values)).summary()
+    conditions = Conditions.parse(row.values)
+    summary = evaluate(act, episodes, seed, hardcore, conditions=conditions).summary()
     return {"condition": row.condition, "level": row.level, "middle": row.middle, **summary}
 
 
@@ -90,12 +94,15 @@ def run_suite(
     jobs: int = 1,
     progress=None,
     rows: tuple[Row, ...] = SUITE,
+    hardcore: bool = False,
 ) -> list[dict]:
-    """Every row of `rows`, in order; rows run in `jobs` processes."""
+    """Every row of `rows`, in order, on the normal or the hardcore terrain; rows run in `jobs`
+    processes."""
+    args = (episodes, seed, hardcore)
     if jobs <= 1:
-        return _collect((run_row(policy, model, r, episodes, seed) for r in rows), progress)
+        return _collect((run_row(policy, model, r, *args) for r in rows), progress)
     with ProcessPoolExecutor(jobs) as pool:
-        futures = [pool.submit(run_row, policy, model, r, episodes, seed) for r in rows]
+        futures = [pool.submit(run_row, policy, model, r, *args) for r in rows]
         return _collect((f.result() for f in futures), progress)
 
 
@@ -197,6 +204,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help='only the rows of this condition (repeatable; e.g. "pushes")',
     )
+    parser.add_argument(
+        "--hardcore", action="store_true", help="every row on BipedalWalkerHardcore-v3's terrain"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--markdown", action="store_true", help="print one Markdown table, a column per policy"
@@ -234,12 +244,13 @@ def main(args: argparse.Namespace) -> int:
                 bar.update(row["episodes"])
 
             results[label] = run_suite(
-                policy, model, args.episodes, args.seed, args.jobs, progress, rows
+                policy, model, args.episodes, args.seed, args.jobs, progress, rows, args.hardcore
             )
     if args.plot:
         plot(results, args.plot)
     if args.json:
-        print(json.dumps({"episodes": args.episodes, "seed": args.seed, "policies": results}))
+        record = {"episodes": args.episodes, "seed": args.seed, "hardcore": args.hardcore}
+        print(json.dumps({**record, "policies": results}))
     elif args.markdown:
         print(format_markdown(results))
     else:
