@@ -1,0 +1,39 @@
+"""tools/select_hardcore.py: the selection rule of docs/models.md for the hardcore model."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from walker_ros.learning.td3 import TD3, TD3Config, save_tensors
+
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "select_hardcore.py"
+
+
+@pytest.fixture
+def select_hardcore():
+    spec = importlib.util.spec_from_file_location("select_hardcore", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_highest_mean_wins_then_the_fewest_falls(select_hardcore):
+    rows = [
+        {"step": 1, "actor": "actor", "mean": 120.0, "fall_rate": 0.3},
+        {"step": 2, "actor": "target", "mean": 150.0, "fall_rate": 0.4},
+        {"step": 3, "actor": "actor", "mean": 150.0, "fall_rate": 0.2},
+    ]
+    assert select_hardcore.best(rows)["step"] == 3
+
+
+def test_it_scores_every_snapshot_on_the_hardcore_terrain(select_hardcore, tmp_path, capsys):
+    for seed, name in enumerate(["actor_0000100.pt", "target_0000100.pt"]):
+        agent = TD3(24, 4, TD3Config(hidden=(8, 8), buffer_size=1), seed)
+        save_tensors(agent.policy_state(), tmp_path / name)
+    assert select_hardcore.main([str(tmp_path), "--episodes", "1", "--jobs", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "step,actor,mean,std,fall_rate,finish_rate"
+    assert [line.split(",")[:2] for line in lines[1:3]] == [["100", "actor"], ["100", "target"]]
+    assert lines[3].startswith("# chosen: ") and lines[3].endswith("_0000100.pt")
+    assert select_hardcore.main([str(tmp_path / "none")]) == 2

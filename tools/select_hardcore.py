@@ -1,0 +1,68 @@
+"""Choose a hardcore TD3 among a run's snapshots, by the rule in docs/models.md: every snapshot
+(the actor and its Polyak average) runs `--episodes` episodes of BipedalWalkerHardcore-v3 from
+a selection seed; the highest mean wins, then the fewest falls. Prints one CSV line per
+snapshot and the choice. Not a test.
+
+Usage: python tools/select_hardcore.py RUN/snapshots [--episodes 30] [--seed 2000000]
+       [--from-step 0] [--jobs 2] > selection.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
+from pathlib import Path
+
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate
+
+SNAPSHOT = re.compile(r"(?P<actor>actor|target)_(?P<step>\d+)\.pt")
+FIELDS = ("step", "actor", "mean", "std", "fall_rate", "finish_rate")
+
+
+def score(path: Path, episodes: int, seed: int) -> dict:
+    """One snapshot's CSV fields on the hardcore terrain."""
+    match = SNAPSHOT.fullmatch(path.name)
+    summary = evaluate(load_act("td3", str(path)), episodes, seed, hardcore=True).summary()
+    fields = {"step": int(match["step"]), "actor": match["actor"]}
+    return fields | {k: round(summary[k], 3) for k in FIELDS[2:]}
+
+
+def best(rows: list[dict]) -> dict:
+    return max(rows, key=lambda r: (r["mean"], -r["fall_rate"]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("snapshots", type=Path)
+    parser.add_argument("--episodes", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=2_000_000)
+    parser.add_argument("--from-step", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args(argv)
+    paths = sorted(p for p in args.snapshots.glob("*.pt") if SNAPSHOT.fullmatch(p.name))
+    paths = [p for p in paths if int(SNAPSHOT.fullmatch(p.name)["step"]) >= args.from_step]
+    if not paths:
+        print(f"error: no snapshots in {args.snapshots}", file=sys.stderr)
+        return 2
+    print(",".join(FIELDS), flush=True)
+    rows = []
+    with ProcessPoolExecutor(args.jobs) if args.jobs > 1 else nullcontext() as pool:
+        if pool is None:
+            scores = (score(p, args.episodes, args.seed) for p in paths)
+        else:
+            futures = [pool.submit(score, p, args.episodes, args.seed) for p in paths]
+            scores = (future.result() for future in futures)
+        for row in scores:
+            rows.append(row)
+            print(",".join(str(row[k]) for k in FIELDS), flush=True)
+    choice = best(rows)
+    print(f"# chosen: {choice['actor']}_{choice['step']:07d}.pt", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
