@@ -12,26 +12,32 @@ import time
 import numpy as np
 import torch
 
+from walker_ros.learning.collection import Collector, Exploration
 from walker_ros.learning.td3 import TD3, TD3Config
 from walker_ros.robot.walker_env import make_env
 
 
 def ours(steps: int, warmup: int, cfg: TD3Config) -> float:
-    """Env steps/s of walker_ros's loop (collect one step, one update) after the warm-up."""
+    """Env steps/s of walker_ros's loop (the collector's step, one update) after the warm-up."""
     torch.set_flush_denormal(True)
-    env = make_env()
     agent = TD3(24, 4, cfg, seed=0)
-    obs, _ = env.reset(seed=0)
+    exploration = Exploration(4, cfg.exploration_noise, random_steps=warmup)
+    collector = Collector([make_env()], exploration, seed=0, step=0, episode=0)
     start = None
     for step in range(warmup + steps):
         if step == warmup:
             start = time.perf_counter()
-        action = agent.explore(obs, step)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        agent.buffer.add(obs, action, float(reward), next_obs, terminated)
-        obs = env.reset()[0] if terminated or truncated else next_obs
+        chunk = collector.collect(agent.predict, 1)  # one env: one transition
+        agent.buffer.add(
+            chunk.obs[0],
+            chunk.actions[0],
+            float(chunk.rewards[0]),
+            chunk.next_obs[0],
+            bool(chunk.terminated[0]),
+        )
         if step >= cfg.learning_starts:
             agent.update()
+    collector.close()
     return steps / (time.perf_counter() - start)
 
 

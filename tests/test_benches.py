@@ -1,0 +1,57 @@
+"""Every benchmark in bench/ runs in a seconds-long smoke mode, so none can rot: each exits
+cleanly and prints its figures (the figures themselves are measured by running the benches,
+never here)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from walker_ros.testing import next_domain_id
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+# bench: (tiny arguments, a line its report always has); time_to_solve exits 1 when fewer
+# than 2 seeds solved, as none can in 300 steps.
+SMOKE = {
+    "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
+    "recipe_speed.py": (["--steps", "60", "--precisions", "fp32"], "recipe   precision"),
+    "recorder.py": (["--seconds", "1", "--rounds", "1"], "messages in the bags"),
+    "td3_speed.py": (["--steps", "20", "--warmup", "10"], "walker_ros TD3"),
+    "soak.py": (["--minutes", "0.1", "--out", "{tmp}/soak"], "growth after warm-up"),
+    "time_to_solve.py": (
+        ["--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs", "--sb3-steps", "20"],
+        "SB3 estimate",
+    ),
+    "realtime_under_load.py": (
+        ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8"],
+        "in process, the suite's rows",
+    ),
+}
+
+
+def test_every_bench_has_a_smoke_run():
+    assert set(SMOKE) == {path.name for path in BENCH.glob("*.py")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bench", sorted(SMOKE))
+def test_the_bench_runs_in_smoke_mode(bench, tmp_path):
+    args, expected = SMOKE[bench]
+    args = [arg.format(tmp=tmp_path) for arg in args]
+    env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())}
+    result = subprocess.run(
+        [sys.executable, str(BENCH / bench), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env=env,
+    )
+    assert result.returncode == (1 if bench == "time_to_solve.py" else 0), result.stdout
+    assert expected in result.stdout, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
