@@ -3,6 +3,7 @@ node modules import rclpy, numpy or torch, so a stop during start-up is a clean 
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import sys
@@ -55,8 +56,9 @@ def run_executable(name: str, args: list[str] | None = None) -> NoReturn:
     signals twice killed a node that had stopped cleanly (exit code -2 or -15). Every file
     the nodes write is closed by then; the standard streams are flushed here."""
     code = start(name, args)
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a pipe its reader closed
+            stream.flush()
     os._exit(code)
 
 
