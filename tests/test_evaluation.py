@@ -73,3 +73,13 @@ def test_bad_model_file_is_one_line_and_exit_2(tmp_path, capsys, content):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert err[-1].startswith("error: ") and str(model) in err[-1]
+
+
+@pytest.mark.slow
+def test_the_hardcore_model_crosses_the_hardcore_sim_through_ros_as_in_process(own_domain):
+    """Stumps, pits and stairs in lockstep: the sim node with hardcore:=true and the policy
+    node give the in-process returns exactly."""
+    local = evaluate(load_act("td3", "hardcore"), 2, seed=12, hardcore=True)
+    through_ros = evaluate_through_ros(load_act("td3", "hardcore"), 2, seed=12, hardcore=True)
+    assert through_ros.returns == local.returns
+    assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
