@@ -1,21 +1,14 @@
 """tools/select_hardcore.py: the selection rule of docs/models.md for the hardcore model."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
+from scripts import load_script
 
 from walker_ros.learning.td3 import TD3, TD3Config, save_tensors
-
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "select_hardcore.py"
 
 
 @pytest.fixture
 def select_hardcore():
-    spec = importlib.util.spec_from_file_location("select_hardcore", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("tools/select_hardcore.py")
 
 
 def test_the_highest_mean_wins_then_the_fewest_falls(select_hardcore):

@@ -1,19 +1,14 @@
 """tools/select_robust.py: the selection rule of docs/models.md ranks snapshots as it says."""
 
-import importlib.util
 from pathlib import Path
 
 import pytest
-
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "select_robust.py"
+from scripts import load_script
 
 
 @pytest.fixture
 def select_robust():
-    spec = importlib.util.spec_from_file_location("select_robust", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("tools/select_robust.py")
 
 
 def suite_rows(nominal_fall, middle, combined=280.0):
