@@ -505,8 +505,9 @@ def _train(
 ) -> Any:
     """The episode loop of both learners. With `checkpoint`, training resumes from that file
     when it exists and rewrites it every `checkpoint_interval` episodes and when it ends, a
-    stop or a lost env (`Stopped`, `EnvUnavailable`: the episode in progress is dropped, the
-    latter raised after the checkpoint) included."""
+    stop or a lost env (`Stopped`, `EnvUnavailable`: the episode in progress is not counted,
+    though Q-learning keeps the updates it made; the latter raised after the checkpoint)
+    included."""
     if checkpoint_interval < 1:
         raise ValueError("checkpoint_interval must be at least 1 episode")
     cfg = agent.config
