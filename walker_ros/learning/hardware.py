@@ -1,9 +1,12 @@
-"""What the CPU can do, read at run time: its name and whether it has native bf16 matrix
-arithmetic (AMX or AVX-512 BF16), which decides the precision TD3 trains in."""
+"""What the machine can do, read at run time: the CPU's name and whether it has native bf16
+matrix arithmetic (AMX or AVX-512 BF16), which decides the precision TD3 trains in; a C++
+compiler for torch.compile; a CUDA GPU."""
 
 from __future__ import annotations
 
+import os
 import platform
+import shutil
 from functools import cache
 from pathlib import Path
 
@@ -52,3 +55,56 @@ def precision_reason(precision: str, flags: str | None = None) -> str:
     if precision == "bf16":
         return "native bf16" if native else "bf16 asked for; emulated on this CPU, slow"
     return "fp32: no native bf16 on this CPU" if not native else "fp32 asked for"
+
+
+COMPILES = ("auto", "on", "off")
+COMPILE_PAYS_AFTER = 20_000
+"""Updates ahead from which 'auto' compiles: compiling takes 5-20 s, and a compiled update of
+the fast nets saved about 1 ms on a 2-core EPYC (bench/recipe_speed.py)."""
+CPP_COMPILERS = ("g++", "c++", "clang++")
+
+
+def cpp_compiler() -> str | None:
+    """The C++ compiler torch.compile would build CPU kernels with, if there is one."""
+    names = [os.environ["CXX"]] if os.environ.get("CXX") else CPP_COMPILERS
+    return next((path for name in names if (path := shutil.which(name))), None)
+
+
+def choose_compile(choice: str, updates_ahead: int) -> tuple[bool, str]:
+    """Whether TD3's updates run compiled (torch.compile), and why, in words."""
+    if choice not in COMPILES:
+        raise ValueError(f"compile must be one of {', '.join(COMPILES)}, not {choice!r}")
+    if choice == "off":
+        return False, "eager: compile off asked for"
+    if cpp_compiler() is None:
+        return False, "eager: no C++ compiler for torch.compile (g++, clang++ or $CXX)"
+    if choice == "on":
+        return True, "compiled: asked for"
+    if updates_ahead < COMPILE_PAYS_AFTER:
+        return False, f"eager: {updates_ahead} updates ahead, too few to pay for compiling"
+    return True, f"compiled: {updates_ahead} updates ahead"
+
+
+def choose_device(choice: str = "auto"):
+    """The torch.device to learn on: for 'auto' CUDA when torch sees a GPU, else the CPU;
+    or the device named ('cpu', 'cuda', 'cuda:1'). ValueError for any other."""
+    import torch  # here: the trainer node reads this module's choices without torch
+
+    if choice == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(choice)
+    except RuntimeError as err:
+        raise ValueError(f"device must be auto, cpu, cuda or cuda:N, not {choice!r}") from err
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {choice!r}: torch sees no CUDA GPU here")
+    if device.type not in ("cpu", "cuda"):
+        raise ValueError(f"device must be auto, cpu, cuda or cuda:N, not {choice!r}")
+    return device
+
+
+def device_name(device) -> str:
+    """The GPU's or the CPU's name, for logs and run records."""
+    import torch
+
+    return torch.cuda.get_device_name(device) if device.type == "cuda" else cpu_name()

@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
+from torch.func import functional_call, grad_and_value
 from torch.nn import functional as F
+from torch.optim.adam import adam
 
 from walker_ros.errors import ModelError
 
@@ -80,7 +82,7 @@ class NumpyActor:
 
     def __init__(self, actor: Actor):
         self.layers = [
-            (layer.weight.detach().numpy().T.copy(), layer.bias.detach().numpy().copy())
+            (layer.weight.detach().cpu().numpy().T.copy(), layer.bias.detach().cpu().numpy().copy())
             for layer in (actor.fc1, actor.fc2, actor.out)
         ]
 
@@ -92,7 +94,7 @@ class NumpyActor:
 
 
 class Critic(nn.Module):
-    """Q(s, a): one of the twin critics."""
+    """Q(s, a): one of the twin critics, as the checkpoint files store each."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int]):
         super().__init__()
@@ -100,61 +102,113 @@ class Critic(nn.Module):
         self.fc2 = nn.Linear(hidden[0], hidden[1])
         self.out = nn.Linear(hidden[1], 1)
 
+
+class TwinCritic(nn.Module):
+    """The twin critics Q1 and Q2 as one module: each layer holds both critics' weights
+    stacked ([2, out, in]), so one batched matmul (baddbmm) runs a layer of both. Eager torch
+    on a CPU spends most of a small update on per-op overhead; this halves the critic ops.
+    Parameters in Critic's order (fc1 weight, fc1 bias, ..., out bias), each a stack of two."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int]):
+        super().__init__()
+        pair = [Critic(obs_dim, act_dim, hidden) for _ in range(2)]  # nn.Linear's own init
+        self.load_pair_state(*(critic.state_dict() for critic in pair))
+
+    def load_pair_state(self, first: dict, second: dict) -> None:
+        """Take two separate critics' state dicts (the checkpoint layout)."""
+        for key in first:
+            stacked = torch.stack([first[key], second[key]]).detach()
+            name = key.replace(".", "_")
+            if hasattr(self, name):
+                with torch.no_grad():
+                    getattr(self, name).copy_(stacked)
+            else:
+                self.register_parameter(name, nn.Parameter(stacked.clone()))
+
+    def pair_state(self) -> tuple[dict, dict]:
+        """Each critic's state dict as a separate Critic's (the checkpoint layout)."""
+        named = [(key.replace("_", "."), t.detach().cpu()) for key, t in self.state_dict().items()]
+        return tuple({key: t[i].clone() for key, t in named} for i in range(2))
+
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        h = F.relu(self.fc2(F.relu(self.fc1(torch.cat([obs, act], dim=1)))))
-        with torch.autocast("cpu", enabled=False):
-            return self.out(h.float())
+        """Both critics' Q values, [2, batch, 1]."""
+        x = torch.cat([obs, act], dim=1).expand(2, -1, -1)
+        h = F.relu(torch.baddbmm(self.fc1_bias[:, None], x, self.fc1_weight.mT))
+        h = F.relu(torch.baddbmm(self.fc2_bias[:, None], h, self.fc2_weight.mT))
+        with torch.autocast(x.device.type, enabled=False):
+            return torch.baddbmm(self.out_bias[:, None], h.float(), self.out_weight.mT)
+
+    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """Q1 alone (the actor's loss), [batch, 1]."""
+        x = torch.cat([obs, act], dim=1)
+        h = F.relu(F.linear(x, self.fc1_weight[0], self.fc1_bias[0]))
+        h = F.relu(F.linear(h, self.fc2_weight[0], self.fc2_bias[0]))
+        with torch.autocast(x.device.type, enabled=False):
+            return F.linear(h.float(), self.out_weight[0], self.out_bias[0])
 
 
 class ReplayBuffer:
-    """Fixed-size ring buffer of transitions, stored as float32 tensors."""
+    """Fixed-size ring buffer of transitions: one float32 table whose columns (obs, actions,
+    rewards, next_obs, terminated) are views, so a sample is one gather."""
 
-    def __init__(self, obs_dim: int, act_dim: int, capacity: int, generator: torch.Generator):
+    COLUMNS = ("obs", "actions", "rewards", "next_obs", "terminated")
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        capacity: int,
+        generator: torch.Generator,
+        device: torch.device | str = "cpu",
+    ):
         self.capacity = capacity
-        self.generator = generator
-        self.obs = torch.zeros(capacity, obs_dim)
-        self.actions = torch.zeros(capacity, act_dim)
-        self.rewards = torch.zeros(capacity, 1)
-        self.next_obs = torch.zeros(capacity, obs_dim)
-        self.terminated = torch.zeros(capacity, 1)
+        self.generator = generator  # on the CPU: the same draws on every device
+        self.widths = (obs_dim, act_dim, 1, obs_dim, 1)
+        self.table = torch.zeros(capacity, sum(self.widths), device=device)
+        for name, column in zip(self.COLUMNS, self.table.split(self.widths, dim=1)):
+            setattr(self, name, column)
         self.size = 0
         self.pos = 0
 
     def add(self, obs, action, reward: float, next_obs, terminated: bool) -> None:
-        i = self.pos
-        self.obs[i] = torch.as_tensor(obs)
-        self.actions[i] = torch.as_tensor(action)
-        self.rewards[i, 0] = float(reward)
-        self.next_obs[i] = torch.as_tensor(next_obs)
-        self.terminated[i, 0] = float(terminated)
-        self.pos = (self.pos + 1) % self.capacity
-        self.size = min(self.size + 1, self.capacity)
+        self.add_many(
+            np.asarray(obs)[None],
+            np.asarray(action)[None],
+            [reward],
+            np.asarray(next_obs)[None],
+            [terminated],
+        )
+
+    def add_many(self, obs, actions, rewards, next_obs, terminated) -> None:
+        """Transitions in order, as rows (arrays of n rows, or sequences of n values)."""
+        columns = [obs, actions, rewards, next_obs, terminated]
+        if len(rewards) == 0:
+            return
+        rows = np.concatenate(
+            [np.asarray(c, dtype=np.float32).reshape(len(c), -1) for c in columns], axis=1
+        )
+        rows = torch.from_numpy(rows).to(self.table.device)
+        start = 0
+        while start < len(rows):  # in pieces where the ring wraps
+            n = min(len(rows) - start, self.capacity - self.pos)
+            self.table[self.pos : self.pos + n] = rows[start : start + n]
+            start += n
+            self.pos = (self.pos + n) % self.capacity
+            self.size = min(self.size + n, self.capacity)
 
     def sample(self, batch_size: int) -> tuple[torch.Tensor, ...]:
         idx = torch.randint(0, self.size, (batch_size,), generator=self.generator)
-        return (
-            self.obs[idx],
-            self.actions[idx],
-            self.rewards[idx],
-            self.next_obs[idx],
-            self.terminated[idx],
-        )
+        return self.table[idx.to(self.table.device)].split(self.widths, dim=1)
 
     def state_dict(self) -> dict:
         n = self.size  # clone: torch.save of a slice writes the whole preallocated storage
-        return {
-            "obs": self.obs[:n].clone(),
-            "actions": self.actions[:n].clone(),
-            "rewards": self.rewards[:n].clone(),
-            "next_obs": self.next_obs[:n].clone(),
-            "terminated": self.terminated[:n].clone(),
-            "pos": torch.tensor(self.pos),
-        }
+        state = {name: getattr(self, name)[:n].cpu().clone() for name in self.COLUMNS}
+        return state | {"pos": torch.tensor(self.pos)}
 
     def load_state_dict(self, state: dict) -> None:
         n = len(state["obs"])
-        for name in ("obs", "actions", "rewards", "next_obs", "terminated"):
-            getattr(self, name)[:n] = state[name]
+        for name in self.COLUMNS:
+            getattr(self, name)[:n] = state[name].to(self.table.device)
         self.size = n
         self.pos = int(state["pos"])
 
@@ -162,79 +216,157 @@ class ReplayBuffer:
 class TD3:
     """The learner: acts with exploration noise and updates from its replay buffer."""
 
-    def __init__(self, obs_dim: int, act_dim: int, config: TD3Config | None = None, seed: int = 0):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: TD3Config | None = None,
+        seed: int = 0,
+        device: torch.device | str = "cpu",
+    ):
         self.config = config or TD3Config()
         cfg = self.config
         self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.device = torch.device(device)
         torch.manual_seed(seed)
         self.generator = torch.Generator().manual_seed(seed)
-        self.actor = Actor(obs_dim, act_dim, cfg.hidden)
-        self.critic1 = Critic(obs_dim, act_dim, cfg.hidden)
-        self.critic2 = Critic(obs_dim, act_dim, cfg.hidden)
-        self.actor_target = copy.deepcopy(self.actor)
-        self.critic1_target = copy.deepcopy(self.critic1)
-        self.critic2_target = copy.deepcopy(self.critic2)
-        for net in (self.actor_target, self.critic1_target, self.critic2_target):
-            net.requires_grad_(False)
-        self.critic_params = [*self.critic1.parameters(), *self.critic2.parameters()]
+        self.actor = Actor(obs_dim, act_dim, cfg.hidden).to(self.device)
+        self.critic = TwinCritic(obs_dim, act_dim, cfg.hidden).to(self.device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        fused = self.device.type in ("cpu", "cuda")
         self.actor_optimizer = torch.optim.Adam(
-            self.actor.parameters(), lr=cfg.actor_lr, fused=True
+            self.actor.parameters(), lr=cfg.actor_lr, fused=fused
         )
-        self.critic_optimizer = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr, fused=True)
-        self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size, self.generator)
+        self.critic_optimizer = torch.optim.Adam(
+            self.critic.parameters(), lr=cfg.critic_lr, fused=fused
+        )
+        self.buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size, self.generator, self.device)
         self.updates = 0
         self.start_actor: Actor | None = None  # what `anchor` keeps the actor near
 
     @torch.no_grad()
     def predict(self, obs: np.ndarray) -> np.ndarray:
         """The deterministic action for one observation (evaluation and deployment)."""
-        return self.actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+        obs = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
+        return self.actor(obs[None])[0].cpu().numpy()
 
-    def update(self) -> dict[str, float]:
-        """One critic step, and every `policy_delay` steps an actor and target step."""
+    def update(self) -> dict[str, torch.Tensor]:
+        """One critic step, and every `policy_delay` steps an actor and target step. The
+        losses come back as 0-dim tensors: reading one (`.item()`) waits for a GPU."""
         cfg = self.config
         obs, actions, rewards, next_obs, terminated = self.buffer.sample(cfg.batch_size)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-            with torch.no_grad():
-                noise = torch.randn(actions.shape, generator=self.generator) * cfg.policy_noise
-                noise = noise.clamp(-cfg.noise_clip, cfg.noise_clip)
-                next_actions = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
-                target_q = torch.min(
-                    self.critic1_target(next_obs, next_actions),
-                    self.critic2_target(next_obs, next_actions),
-                )
-                y = rewards + cfg.gamma * (1.0 - terminated) * target_q
-            critic_loss = F.mse_loss(self.critic1(obs, actions), y) + F.mse_loss(
-                self.critic2(obs, actions), y
-            )
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_optimizer.step()
+        noise = torch.randn(actions.shape, generator=self.generator).to(self.device)
+        losses = {
+            "critic_loss": self._critic_step(obs, actions, rewards, next_obs, terminated, noise)
+        }
         self.updates += 1
-        losses = {"critic_loss": critic_loss.item()}
-
         if self.updates % cfg.policy_delay == 0:
-            pairs = [(self.critic1, self.critic1_target), (self.critic2, self.critic2_target)]
-            if self.updates > cfg.critic_warmup:
-                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                    action = self.actor(obs)
-                    q = self.critic1(obs, action)
-                    actor_loss = -q.mean()
-                    if self.start_actor is not None:
-                        with torch.no_grad():
-                            start = self.start_actor(obs)
-                        distance = F.mse_loss(action, start)
-                        actor_loss = actor_loss + cfg.anchor * q.abs().mean().detach() * distance
-                self.actor_optimizer.zero_grad(set_to_none=True)
-                actor_loss.backward(inputs=list(self.actor.parameters()))
-                self.actor_optimizer.step()
-                pairs.insert(0, (self.actor, self.actor_target))
-                losses["actor_loss"] = actor_loss.item()
-            with torch.no_grad():
-                for net, target in pairs:
-                    for p, p_target in zip(net.parameters(), target.parameters()):
-                        p_target.lerp_(p, cfg.tau)
+            actor_learns = self.updates > cfg.critic_warmup
+            actor_loss = self._actor_step(obs, actor_learns)
+            if actor_learns:
+                losses["actor_loss"] = actor_loss
         return losses
+
+    def compile(self) -> None:
+        """Run each update as two compiled graphs (torch.compile, fullgraph): the critic step,
+        and the actor step with the Polyak averaging, each its forward pass, gradients
+        (torch.func) and torch's Adam (functional form, on the optimisers' own state). The
+        same arithmetic as the eager update, without its per-op overhead; compiling takes
+        seconds, on the first update."""
+        for optimizer in (self.actor_optimizer, self.critic_optimizer):
+            _init_adam_state(optimizer)
+        # Compiled code is cached per function and guarded on the learner it was traced
+        # for: a new learner would recompile beside the old ones, up to dynamo's limit.
+        # One learner in a process is compiled at a time; another compiled earlier would
+        # recompile if used again.
+        torch.compiler.reset()
+        self._critic_step = torch.compile(self._compiled_critic_step, fullgraph=True)
+        self._actor_step = torch.compile(self._compiled_actor_step, fullgraph=True)
+
+    def eager(self) -> None:
+        """Undo compile(): updates run eagerly again."""
+        self.__dict__.pop("_critic_step", None)
+        self.__dict__.pop("_actor_step", None)
+
+    def _autocast(self):
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+
+    def _critic_loss(self, critic, obs, actions, rewards, next_obs, terminated, noise):
+        """The sum of the two critics' mean squared errors against the clipped double-Q
+        target of the smoothed target policy; `critic` is the module or a functional call."""
+        cfg = self.config
+        with self._autocast():
+            with torch.no_grad():
+                noise = (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
+                next_actions = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
+                target_q = self.critic_target(next_obs, next_actions).min(dim=0).values
+                y = rewards + cfg.gamma * (1.0 - terminated) * target_q
+            return 2.0 * F.mse_loss(critic(obs, actions), y.expand(2, -1, -1))
+
+    def _actor_loss(self, actor, obs):
+        """-Q1 of the actor's actions (plus the anchor's term); `actor` as for _critic_loss."""
+        with self._autocast():
+            action = actor(obs)
+            q = self.critic.q1(obs, action)
+            loss = -q.mean()
+            if self.start_actor is not None:
+                with torch.no_grad():
+                    start = self.start_actor(obs)
+                distance = F.mse_loss(action, start)
+                loss = loss + self.config.anchor * q.abs().mean().detach() * distance
+            return loss
+
+    def _polyak(self, nets: list[tuple[nn.Module, nn.Module]]) -> None:
+        """Each target a step of tau towards its net: one fused op for every tensor."""
+        params = [p for net, _ in nets for p in net.parameters()]
+        targets = [p for _, target in nets for p in target.parameters()]
+        torch._foreach_lerp_(targets, params, self.config.tau)
+
+    def _critic_step(self, *batch) -> torch.Tensor:
+        loss = self._critic_loss(self.critic, *batch)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_optimizer.step()
+        return loss.detach()
+
+    def _actor_step(self, obs, actor_learns: bool) -> torch.Tensor | None:
+        loss, nets = None, [(self.critic, self.critic_target)]
+        if actor_learns:
+            loss = self._actor_loss(self.actor, obs)
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            loss.backward(inputs=list(self.actor.parameters()))
+            self.actor_optimizer.step()
+            nets.insert(0, (self.actor, self.actor_target))
+            loss = loss.detach()
+        with torch.no_grad():
+            self._polyak(nets)
+        return loss
+
+    @torch.no_grad()  # torch.func.grad differentiates inside it all the same
+    def _compiled_critic_step(self, *batch) -> torch.Tensor:
+        def loss(params):
+            return self._critic_loss(_called_with(self.critic, params), *batch)
+
+        params = dict(self.critic.named_parameters())
+        grads, value = grad_and_value(loss)(params)
+        _adam(self.critic_optimizer, list(params.values()), list(grads.values()))
+        return value
+
+    @torch.no_grad()
+    def _compiled_actor_step(self, obs, actor_learns: bool) -> torch.Tensor | None:
+        value, nets = None, [(self.critic, self.critic_target)]
+        if actor_learns:
+
+            def loss(params):
+                return self._actor_loss(_called_with(self.actor, params), obs)
+
+            params = dict(self.actor.named_parameters())
+            grads, value = grad_and_value(loss)(params)
+            _adam(self.actor_optimizer, list(params.values()), list(grads.values()))
+            nets.insert(0, (self.actor, self.actor_target))
+        self._polyak(nets)
+        return value
 
     def start_from(self, policy: TD3, source: str | Path) -> None:
         """Begin from `policy`'s actor (loaded from `source`), as the actor and its target;
@@ -261,29 +393,31 @@ class TD3:
             "config": json.dumps(dataclasses.asdict(self.config)),
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
-            "actor": {name: t.clone() for name, t in actor.state_dict().items()},
+            "actor": {name: t.cpu().clone() for name, t in actor.state_dict().items()},
         }
 
     def training_state(self) -> dict:
         """Everything needed to resume training exactly where it stopped."""
         state = self.policy_state()
-        nets = ("critic1", "critic2", "actor_target", "critic1_target", "critic2_target")
-        state.update({name: getattr(self, name).state_dict() for name in nets})
-        state["actor_optimizer"] = self.actor_optimizer.state_dict()
-        state["critic_optimizer"] = self.critic_optimizer.state_dict()
+        state["critic1"], state["critic2"] = self.critic.pair_state()
+        state["critic1_target"], state["critic2_target"] = self.critic_target.pair_state()
+        state["actor_target"] = _on_cpu(self.actor_target.state_dict())
+        state["actor_optimizer"] = _on_cpu(self.actor_optimizer.state_dict())
+        state["critic_optimizer"] = _pair_optimizer_state(self.critic_optimizer.state_dict())
         state["buffer"] = self.buffer.state_dict()
         state["updates"] = self.updates
         state["torch_rng"] = self.generator.get_state()
         if self.start_actor is not None:
-            state["start_actor"] = self.start_actor.state_dict()
+            state["start_actor"] = _on_cpu(self.start_actor.state_dict())
         return state
 
     def load_training_state(self, state: dict) -> None:
-        nets = ("actor", "critic1", "critic2", "actor_target", "critic1_target", "critic2_target")
-        for name in nets:
-            getattr(self, name).load_state_dict(state[name])
+        self.actor.load_state_dict(state["actor"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic.load_pair_state(state["critic1"], state["critic2"])
+        self.critic_target.load_pair_state(state["critic1_target"], state["critic2_target"])
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.critic_optimizer.load_state_dict(_twin_optimizer_state(state["critic_optimizer"]))
         self.buffer.load_state_dict(state["buffer"])
         self.updates = int(state["updates"])
         self.generator.set_state(state["torch_rng"])
@@ -306,6 +440,90 @@ class TD3:
         except (KeyError, TypeError, ValueError, RuntimeError) as err:
             raise ModelError(f"{path}: TD3 model does not match: {err}") from None
         return agent
+
+
+def _called_with(module: nn.Module, params: dict):
+    """`module` as a function of its inputs, with `params` in place of its parameters."""
+    return lambda *inputs: functional_call(module, params, inputs)
+
+
+def _init_adam_state(optimizer: torch.optim.Adam) -> None:
+    """The state Adam creates at its first step, created now (a compiled step reads it)."""
+    for group in optimizer.param_groups:
+        for p in group["params"]:
+            if p not in optimizer.state or not optimizer.state[p]:
+                optimizer.state[p] = {
+                    "step": torch.tensor(0.0, device=p.device),
+                    "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
+                    "exp_avg_sq": torch.zeros_like(p, memory_format=torch.preserve_format),
+                }
+
+
+def _adam(optimizer: torch.optim.Adam, params: list, grads: list) -> None:
+    """One step of torch's Adam on `optimizer`'s state, in its functional form (no Python
+    hooks, so a compiled graph holds it)."""
+    (group,) = optimizer.param_groups
+    states = [optimizer.state[p] for p in params]
+    adam(
+        params,
+        grads,
+        [state["exp_avg"] for state in states],
+        [state["exp_avg_sq"] for state in states],
+        [],
+        [state["step"] for state in states],
+        foreach=True,
+        capturable=True,  # the step count stays a tensor: no .item() in the graph
+        amsgrad=False,
+        has_complex=False,
+        beta1=group["betas"][0],
+        beta2=group["betas"][1],
+        lr=group["lr"],
+        weight_decay=group["weight_decay"],
+        eps=group["eps"],
+        maximize=False,
+    )
+
+
+def _on_cpu(state):
+    """A (nested) state dict with every tensor copied to the CPU, as files keep them."""
+    if isinstance(state, torch.Tensor):
+        return state.detach().cpu().clone()
+    if isinstance(state, dict):
+        return {key: _on_cpu(value) for key, value in state.items()}
+    if isinstance(state, list):
+        return [_on_cpu(value) for value in state]
+    return state
+
+
+CRITIC_TENSORS = 6  # a Critic's parameters: fc1, fc2, out weights and biases
+
+
+def _pair_optimizer_state(twin: dict) -> dict:
+    """The twin critic's Adam state in the checkpoint layout: the two critics' parameters as
+    12 separate ones (critic1's, then critic2's), as before the twin module."""
+    per_param = {}
+    for index, state in twin["state"].items():
+        for i in range(2):
+            per_param[index + i * CRITIC_TENSORS] = {
+                key: value if key == "step" else value[i] for key, value in state.items()
+            }
+    groups = [group | {"params": list(range(2 * CRITIC_TENSORS))} for group in twin["param_groups"]]
+    return _on_cpu({"state": per_param, "param_groups": groups})
+
+
+def _twin_optimizer_state(pair: dict) -> dict:
+    """The inverse of _pair_optimizer_state: 12 parameters' Adam state stacked into 6."""
+    state = {}
+    for index in range(CRITIC_TENSORS):
+        first, second = pair["state"].get(index), pair["state"].get(index + CRITIC_TENSORS)
+        if first is None or second is None:
+            continue  # no step taken yet
+        state[index] = {
+            key: value if key == "step" else torch.stack([value, second[key]])
+            for key, value in first.items()
+        }
+    groups = [group | {"params": list(range(CRITIC_TENSORS))} for group in pair["param_groups"]]
+    return {"state": state, "param_groups": groups}
 
 
 def save_tensors(state: dict, path: str | Path) -> None:

@@ -20,7 +20,14 @@ from tqdm import tqdm
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.collection import Exploration, InlineCollector, WorkerCollector
-from walker_ros.learning.hardware import choose_precision, cpu_name, precision_reason
+from walker_ros.learning.hardware import (
+    choose_compile,
+    choose_device,
+    choose_precision,
+    cpu_name,
+    device_name,
+    precision_reason,
+)
 from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
 from walker_ros.learning.worker import Worker
 from walker_ros.robot.command_history import CommandHistory, HistoryAct
@@ -74,7 +81,13 @@ class TrainConfig:
     over this many steps (0: full from the start)."""
     precision: str = "auto"
     """'auto': bf16 autocast where the CPU multiplies bf16 natively (AMX, AVX-512 BF16), else
-    fp32; or 'fp32', 'bf16' (see walker_ros.learning.hardware.choose_precision)."""
+    fp32 (and fp32 on a GPU); or 'fp32', 'bf16' (see hardware.choose_precision)."""
+    compile: str = "auto"
+    """'auto': TD3's updates run compiled (TD3.compile) when the run has enough updates ahead
+    to pay for compiling and a C++ compiler is there; or 'on', 'off' (hardware.choose_compile)."""
+    device: str = "auto"
+    """Where the learner and its replay buffer live: 'auto' (CUDA when torch sees a GPU, else
+    the CPU), 'cpu', 'cuda' or 'cuda:N'. Collection and evaluation stay on the CPU."""
     collect_in_worker: bool = True
     """With an env factory: a worker process steps the env while this one updates, and
     evaluations run in a third process (False: all in this process, as with Env objects)."""
@@ -117,10 +130,12 @@ def load_dataset(agent: TD3, path: str | Path, fall_reward: float | None = None)
     n = len(columns["reward"])
     if columns["obs"].shape != (n, agent.obs_dim) or columns["action"].shape != (n, agent.act_dim):
         raise ModelError(f"{path}: dataset shapes do not match the learner")
-    for obs, action, reward, next_obs, terminated in zip(*columns.values()):
-        if fall_reward is not None and terminated and reward == FALL_REWARD:
-            reward = fall_reward
-        agent.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+    rewards = columns["reward"].astype(np.float64)
+    if fall_reward is not None:
+        rewards[columns["terminated"].astype(bool) & (rewards == FALL_REWARD)] = fall_reward
+    agent.buffer.add_many(
+        columns["obs"], columns["action"], rewards, columns["next_obs"], columns["terminated"]
+    )
     return n
 
 
@@ -165,6 +180,10 @@ class _EvaluateRequests:
         return _evaluate(*request)
 
 
+def _mean(losses: list[torch.Tensor]) -> float:
+    return torch.stack(losses).mean().item() if losses else float("nan")
+
+
 def _crossed(before: int, after: int, interval: int) -> bool:
     """Whether (before, after] holds a multiple of interval (0: never)."""
     return bool(interval) and before // interval != after // interval
@@ -204,9 +223,14 @@ class _TD3Run:
         self.out = Path(cfg.out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         self.checkpoint = self.out / "checkpoint.pt"
-        precision = choose_precision(cfg.precision)
+        self.device = choose_device(cfg.device)
+        if self.device.type == "cuda" and cfg.precision == "auto":
+            precision, reason = "fp32", "fp32: auto takes bf16 only on CPUs with native bf16"
+        else:
+            precision = choose_precision(cfg.precision)
+            reason = precision_reason(precision)
         agent_cfg = dataclasses.replace(agent_cfg or TD3Config(), bf16=precision == "bf16")
-        log(f"precision {precision} on {cpu_name()} ({precision_reason(precision)})")
+        log(f"precision {precision} on {device_name(self.device)} ({reason})")
         self.in_worker = callable(env) and cfg.collect_in_worker
         envs = None
         if not self.in_worker:
@@ -215,9 +239,14 @@ class _TD3Run:
         obs_dim, act_dim = probe.observation_space.shape[0], probe.action_space.shape[0]
         if self.in_worker:
             probe.close()
-        self.agent = TD3(obs_dim, act_dim, agent_cfg, cfg.seed)
+        self.agent = TD3(obs_dim, act_dim, agent_cfg, cfg.seed, self.device)
         self.history = CommandHistory.length_for(self.agent.obs_dim)
         self.step, self.episode, self.updates_done = self._resume_or_start()
+        updates_ahead = max(0, cfg.total_steps - agent_cfg.learning_starts) - self.updates_done
+        self.compiled, reason = choose_compile(cfg.compile, updates_ahead)
+        if self.compiled:
+            self.agent.compile()
+        log(f"updates {reason}")
         self._write_config(precision)
         self.episodes_log = _CsvLog(self.out / "episodes.csv", EPISODE_FIELDS)
         self.evals_log = _CsvLog(self.out / "evals.csv", EVAL_FIELDS)
@@ -240,7 +269,7 @@ class _TD3Run:
         self.spans = dict(cfg.conditions)
         self.solved = (self.out / "solved.json").exists()
         self.lost: EnvUnavailable | None = None
-        self.losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
+        self.losses: dict[str, list[torch.Tensor]] = {"critic_loss": [], "actor_loss": []}
         # On a terminal only (disable=None): steps/s, elapsed, remaining, the last evaluation.
         self.bar = tqdm(
             total=cfg.total_steps, initial=self.step, unit="step", disable=None, file=sys.stderr
@@ -272,6 +301,9 @@ class _TD3Run:
             "train": dataclasses.asdict(self.cfg),
             "td3": dataclasses.asdict(self.agent.config),
             "precision": precision,
+            "compiled": self.compiled,
+            "device": str(self.device),
+            "device_name": device_name(self.device),
             "cpu": cpu_name(),
         }
         (self.out / "config.json").write_text(json.dumps(record, indent=2))
@@ -309,9 +341,23 @@ class _TD3Run:
     def _update_to(self, step: int) -> None:
         """One update per transition in the buffer past learning_starts."""
         for _ in range(max(0, step - self.agent.config.learning_starts) - self.updates_done):
-            for name, value in self.agent.update().items():
+            for name, value in self._update().items():
                 self.losses[name].append(value)
             self.updates_done += 1
+
+    def _update(self) -> dict:
+        """One update. Compiled, a graph compiles the first time it runs; where that fails
+        the run goes on eager (and the update is done again, eager)."""
+        if not self.compiled:
+            return self.agent.update()
+        try:
+            return self.agent.update()
+        except Exception as err:  # torch.compile raises many kinds (no compiler, a bug)
+            lines = str(err).strip().splitlines() or [""]
+            self.log(f"compiling failed ({type(err).__name__}: {lines[0]}): updates eager")
+            self.compiled = False
+            self.agent.eager()
+            return self.agent.update()
 
     def _request_chunk(self) -> None:
         # The collector's envs already append the command history to the observation; inline,
@@ -321,17 +367,13 @@ class _TD3Run:
 
     def _add(self, chunk) -> None:
         """The chunk's transitions into the buffer, the fall reward replaced for training."""
-        for obs, action, reward, next_obs, terminated, outcome in zip(
-            chunk.obs,
-            chunk.actions,
-            chunk.rewards,
-            chunk.next_obs,
-            chunk.terminated,
-            chunk.outcomes,
-        ):
-            if self.cfg.fall_reward is not None and outcome == "fell":
-                reward += self.cfg.fall_reward - FALL_REWARD  # only the fall's part changes
-            self.agent.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+        rewards = np.asarray(chunk.rewards, dtype=np.float64)
+        if self.cfg.fall_reward is not None:
+            fell = np.asarray(chunk.outcomes) == "fell"
+            rewards[fell] += self.cfg.fall_reward - FALL_REWARD  # only the fall's part changes
+        self.agent.buffer.add_many(
+            chunk.obs, chunk.actions, rewards, chunk.next_obs, chunk.terminated
+        )
         self.step += len(chunk)
 
     def _log_episodes(self, episodes: list[dict]) -> None:
@@ -340,7 +382,7 @@ class _TD3Run:
             row |= {
                 "wall_s": round(wall, 1),
                 "steps_per_s": round((self.step - self.start_step) / max(wall, 1e-9), 1),
-                **{k: float(np.mean(v)) if v else float("nan") for k, v in self.losses.items()},
+                **{k: _mean(v) for k, v in self.losses.items()},
             }
             self.losses = {k: [] for k in self.losses}
             self.episodes_log.write(row)

@@ -14,7 +14,7 @@ from walker_ros import contract
 from walker_ros.deployment.models import model_path
 from walker_ros.errors import ModelError
 from walker_ros.learning.collection import EnvSpec
-from walker_ros.learning.hardware import PRECISIONS
+from walker_ros.learning.hardware import COMPILES, PRECISIONS, choose_device
 from walker_ros.learning.recipes import RECIPES
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
@@ -115,6 +115,20 @@ class TrainerNode(Node):
         self.precision = declare_(
             "precision", "auto", "td3: auto (bf16 where native), fp32 or bf16", choices=PRECISIONS
         )
+        self.compile = declare_(
+            "compile",
+            "auto",
+            "td3: auto (compiled updates when the run is long enough to pay), on or off",
+            choices=COMPILES,
+        )
+        self.device = declare_(
+            "device", "auto", "td3: auto (CUDA when torch sees a GPU, else cpu), cpu or cuda[:N]"
+        )
+        if self.device != "auto":
+            try:
+                choose_device(self.device)
+            except ValueError as err:
+                raise StartupError(str(err)) from None
         self.parallel = declare_(
             "parallel", True, "td3, local source: collect in a worker process beside the learner"
         )
@@ -227,6 +241,8 @@ class TrainerNode(Node):
             conditions={n: str(s) for n, s in self.conditions.spans.items()},
             curriculum_steps=self.curriculum_steps,
             precision=self.precision,
+            compile=self.compile,
+            device=self.device,
             collect_in_worker=self.parallel,
             sync_interval=self.sync_interval,
             target_return=self.target_return or None,

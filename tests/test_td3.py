@@ -1,0 +1,187 @@
+"""The TD3 update at the floor: the twin critics as one module, the compiled update, the
+device and compile choices, and checkpoints that resume across the change."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from walker_ros.learning import hardware
+from walker_ros.learning.hardware import choose_compile, choose_device
+from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, TwinCritic
+from walker_ros.learning.training import TrainConfig, train_td3
+
+DATA = Path(__file__).parent / "data"
+
+
+def filled(seed: int = 3, n: int = 2_000, **config) -> TD3:
+    """A small learner whose buffer holds `n` random transitions."""
+    cfg = TD3Config(hidden=(32, 32), batch_size=64, learning_starts=0, **config)
+    agent = TD3(24, 4, cfg, seed=seed)
+    rng = np.random.default_rng(0)
+    agent.buffer.add_many(
+        rng.normal(size=(n, 24)),
+        rng.uniform(-1, 1, (n, 4)),
+        rng.normal(size=n),
+        rng.normal(size=(n, 24)),
+        rng.random(n) < 0.05,
+    )
+    return agent
+
+
+def params(agent: TD3) -> list[torch.Tensor]:
+    nets = (agent.actor, agent.critic, agent.actor_target, agent.critic_target)
+    return [p.detach().clone() for net in nets for p in net.parameters()]
+
+
+def test_the_twin_critic_computes_what_two_separate_critics_do():
+    twin = TwinCritic(24, 4, (32, 16))
+    obs, act = torch.randn(50, 24), torch.rand(50, 4) * 2 - 1
+    both = twin(obs, act)
+    for i, state in enumerate(twin.pair_state()):
+        h = torch.cat([obs, act], dim=1)
+        h = F.relu(F.linear(h, state["fc1.weight"], state["fc1.bias"]))
+        h = F.relu(F.linear(h, state["fc2.weight"], state["fc2.bias"]))
+        torch.testing.assert_close(both[i], F.linear(h, state["out.weight"], state["out.bias"]))
+    torch.testing.assert_close(twin.q1(obs, act), both[0])
+
+
+def test_a_checkpoint_from_before_the_twin_critic_resumes_where_it_stopped():
+    """Written by the separate-critics TD3 after 21 updates, with the losses of its next 6:
+    loaded now, the learner goes on to the same losses."""
+    state = torch.load(DATA / "td3_checkpoint_before_twin_critic.pt", weights_only=True)
+    config = json.loads(state["config"])
+    config["hidden"] = tuple(config["hidden"])
+    agent = TD3(24, 4, TD3Config(**config), seed=99)  # the seed is in the checkpoint's RNG
+    agent.load_training_state(state)
+    for expected, losses in zip(state["next_losses"], (agent.update() for _ in range(6))):
+        assert losses["critic_loss"].item() == pytest.approx(expected[0].item(), rel=1e-5)
+        if "actor_loss" in losses:
+            assert losses["actor_loss"].item() == pytest.approx(expected[1].item(), rel=1e-5)
+    written = agent.training_state()  # and it writes the same layout back
+    assert written.keys() >= {"critic1", "critic2", "critic1_target", "critic2_target"}
+    assert written["critic1"].keys() == state["critic1"].keys()
+    optimizer = written["critic_optimizer"]
+    assert sorted(optimizer["state"]) == sorted(state["critic_optimizer"]["state"])
+    assert optimizer["param_groups"][0]["params"] == list(range(12))
+
+
+def test_a_resumed_learner_goes_on_exactly_as_one_that_never_stopped():
+    going_on, resumed = filled(), filled(seed=7)
+    for _ in range(5):
+        going_on.update()
+    resumed.load_training_state(going_on.training_state())
+    for _ in range(5):
+        assert going_on.update()["critic_loss"] == resumed.update()["critic_loss"]
+    assert all(torch.equal(a, b) for a, b in zip(params(going_on), params(resumed)))
+
+
+def test_transitions_added_together_are_those_added_one_at_a_time_around_the_ring():
+    rng = np.random.default_rng(2)
+    rows = [rng.normal(size=(23, k)) for k in (3, 2, 1, 3, 1)]
+    one, many = (ReplayBuffer(3, 2, 10, torch.Generator()) for _ in range(2))
+    for i in range(23):
+        one.add(rows[0][i], rows[1][i], rows[2][i, 0], rows[3][i], rows[4][i, 0] > 0)
+    many.add_many(rows[0][:4], rows[1][:4], rows[2][:4], rows[3][:4], rows[4][:4] > 0)
+    many.add_many(rows[0][4:], rows[1][4:], rows[2][4:], rows[3][4:], rows[4][4:] > 0)
+    assert (one.size, one.pos) == (many.size, many.pos) == (10, 3)
+    assert torch.equal(one.table, many.table)
+    assert torch.equal(many.rewards[2, 0], torch.tensor(rows[2][22, 0], dtype=torch.float32))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", [{}, {"critic_warmup": 3}], ids=["plain", "critic_warmup"])
+def test_the_compiled_update_does_what_the_eager_one_does(config):
+    eager, compiled = filled(**config), filled(**config)
+    compiled.compile()
+    first = eager.update(), compiled.update()
+    assert first[0]["critic_loss"].item() == pytest.approx(first[1]["critic_loss"].item(), 1e-6)
+    for a, b in zip(params(eager), params(compiled)):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    for _ in range(20):
+        losses = eager.update(), compiled.update()
+        for name, value in losses[0].items():
+            assert losses[1][name].item() == pytest.approx(value.item(), rel=1e-3, abs=1e-4)
+    # Adam moves a weight whose gradient is ~0 by about lr whichever its sign: rounding
+    # apart, the weights stay within a few steps of each other
+    lr = eager.config.critic_lr
+    assert max((a - b).abs().max().item() for a, b in zip(params(eager), params(compiled))) < lr
+    assert compiled.training_state()["critic_optimizer"]["state"][0]["step"] == 21
+
+
+def test_auto_compiles_only_runs_long_enough_to_pay_for_it(monkeypatch):
+    monkeypatch.setattr(hardware, "cpp_compiler", lambda: "/usr/bin/g++")
+    assert choose_compile("auto", hardware.COMPILE_PAYS_AFTER)[0]
+    compiled, reason = choose_compile("auto", hardware.COMPILE_PAYS_AFTER - 1)
+    assert not compiled and "too few" in reason
+    assert choose_compile("on", 10)[0] and not choose_compile("off", 10**6)[0]
+    monkeypatch.setattr(hardware, "cpp_compiler", lambda: None)
+    compiled, reason = choose_compile("on", 10**6)
+    assert not compiled and "no C++ compiler" in reason
+    with pytest.raises(ValueError, match="compile must be one of"):
+        choose_compile("yes", 10)
+
+
+def test_the_compiler_is_found_by_name_or_from_cxx(monkeypatch, tmp_path):
+    monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
+    assert hardware.cpp_compiler() is None
+    monkeypatch.delenv("CXX")
+    monkeypatch.setenv("PATH", str(tmp_path))
+    assert hardware.cpp_compiler() is None
+    (tmp_path / "clang++").write_text("#!/bin/sh\n")
+    (tmp_path / "clang++").chmod(0o755)
+    assert hardware.cpp_compiler() == str(tmp_path / "clang++")
+
+
+def test_the_device_is_the_gpu_when_there_is_one_and_a_bad_name_is_refused():
+    expected = "cuda" if torch.cuda.is_available() else "cpu"
+    assert choose_device("auto").type == expected
+    assert choose_device("cpu") == torch.device("cpu")
+    with pytest.raises(ValueError, match="device must be"):
+        choose_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA GPU"):
+            choose_device("cuda")
+
+
+def train(tmp_path: Path, **config) -> tuple[list[str], dict]:
+    lines: list[str] = []
+    cfg = TrainConfig(
+        total_steps=300, out_dir=str(tmp_path), eval_interval=0, collect_in_worker=False, **config
+    )
+    from walker_ros.learning.collection import EnvSpec
+
+    train_td3(EnvSpec(), cfg, TD3Config(hidden=(16, 16), learning_starts=200), log=lines.append)
+    return lines, json.loads((tmp_path / "config.json").read_text())
+
+
+def test_the_run_record_says_where_and_how_it_learned(tmp_path):
+    lines, record = train(tmp_path, compile="off", device="cpu")
+    assert record["compiled"] is False and record["device"] == "cpu" and record["device_name"]
+    assert any(line.startswith("updates eager: compile off") for line in lines)
+
+
+def test_a_compile_that_fails_leaves_the_run_learning_eager(tmp_path, monkeypatch):
+    def broken(self, *batch):
+        raise RuntimeError("InductorError: no C++ compiler works\nmore detail")
+
+    monkeypatch.setattr(TD3, "compile", lambda self: setattr(self, "_critic_step", broken))
+    monkeypatch.setattr(hardware, "cpp_compiler", lambda: "/usr/bin/g++")
+    lines, _record = train(tmp_path, compile="on")
+    failed = [line for line in lines if "compiling failed" in line]
+    assert failed == [
+        "compiling failed (RuntimeError: InductorError: no C++ compiler works): updates eager"
+    ]
+    assert (tmp_path / "final.pt").is_file()
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="torch sees no CUDA GPU here")
+def test_a_learner_on_the_gpu_writes_files_the_cpu_reads(tmp_path):
+    _lines, record = train(tmp_path, device="cuda")
+    assert record["device"].startswith("cuda")
+    assert TD3.load_policy(tmp_path / "final.pt").actor.fc1.weight.device.type == "cpu"
