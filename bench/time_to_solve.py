@@ -1,16 +1,19 @@
 """Time to a walking TD3: the trainer's default recipe trained from scratch on several seeds,
 one after the other, each until a 100-episode check on unseen seeds gives >= 300, against
-today's baseline and Stable-Baselines3 measured in the same run. Not a test.
+the baselines and the peers measured in the same run. Not a test.
 
 For each seed it reports the wall time and env steps of the snapshot that passed the check
-(the check runs beside the training, in the evaluator process) and their ratio to the
-baseline: the classic recipe's env steps/s (bench/recipe_speed.py's measurement, run here)
-times the 340,000 steps td3.pt needed. The anchor is SB3's TD3 with the RL Zoo settings: its
-env steps/s here times the Zoo's ~743k steps to a rolling 300. Draws return against wall
-time for every seed.
+(the check runs beside the training, in the evaluator process) and their ratio to two
+baselines, each its env steps/s measured here (bench/recipe_speed.py's measurement) times the
+steps it needed: the classic recipe (td3.pt's, 340,000 steps) and the fast recipe with eager
+updates (session 6's default: 170,000 steps, the median of its three seeds). The peers,
+estimated the same way: Stable-Baselines3's TD3 and SBX's (JAX) TD3 with the RL Zoo settings
+times the Zoo's ~743k steps to a rolling 300, and SBX's SAC with the Zoo settings times the
+Zoo's 500k-step run (297.7 at its end: a lower bound). Draws return against wall time.
 
 Usage: python bench/time_to_solve.py [--seeds 0 1 2] [--recipe fast] [--max-steps 600000]
            [--out runs/time_to_solve] [--plot docs/time_to_solve.png] [--json FILE]
+           [--peer-steps 1500]
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 from recipe_speed import steps_per_s
+from stable_baselines3.common.noise import NormalActionNoise
 from td3_speed import stable_baselines3
 
 from walker_ros.learning.collection import EnvSpec
@@ -36,13 +40,52 @@ from walker_ros.learning.td3 import TD3Config
 from walker_ros.learning.training import TrainConfig, train_td3
 
 CLASSIC_STEPS_TO_SOLVE = 340_000  # td3.pt (docs/models.md)
+FAST_EAGER_STEPS_TO_SOLVE = 170_000  # the fast recipe, eager: docs/time_to_solve, median seed
 ZOO_STEPS_TO_300 = 743_000  # RL Zoo TD3, BipedalWalker-v3 (facts: rolling 100-episode mean)
-GOAL, MOONSHOT = 0.37, 0.2
+ZOO_SAC_STEPS = 500_000  # RL Zoo SAC's run: 297.7 at its end, so at least this many to 300
+GOAL, MOONSHOT = 0.5, 0.25  # of the fast recipe's eager time, median over the seeds
 
 
 def read_evals(folder: Path) -> list[dict]:
     with (folder / "evals.csv").open() as f:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def sbx_steps_per_s(algorithm: str, steps: int, warmup: int) -> float:
+    """Env steps/s of SBX's TD3 or SAC (JAX) with the RL Zoo's BipedalWalker-v3 settings,
+    after `warmup` steps (random actions, then the jit compiles)."""
+    import sbx
+
+    from walker_ros.robot.walker_env import make_env
+
+    common = {"buffer_size": 300_000, "batch_size": 256, "gamma": 0.98, "seed": 0}
+    if algorithm == "TD3":
+        noise = NormalActionNoise(np.zeros(4), 0.1 * np.ones(4))
+        model = sbx.TD3(
+            "MlpPolicy",
+            make_env(),
+            learning_rate=1e-3,
+            learning_starts=warmup,
+            action_noise=noise,
+            policy_kwargs={"net_arch": [400, 300]},
+            **common | {"buffer_size": 200_000},
+        )
+    else:
+        model = sbx.SAC(
+            "MlpPolicy",
+            make_env(),
+            learning_rate=7.3e-4,
+            learning_starts=warmup,
+            tau=0.02,
+            train_freq=64,
+            gradient_steps=64,
+            policy_kwargs={"net_arch": [400, 300]},
+            **common,
+        )
+    model.learn(total_timesteps=warmup + 64)  # the first updates: jit compiling
+    start = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - start)
 
 
 def train_seed(seed: int, recipe_name: str, max_steps: int, out: Path) -> dict:
@@ -82,7 +125,7 @@ def plot(results: list[dict], baseline_s: float, path: Path) -> None:
             ax.plot(r["wall_s"] / 60, r["mean"], "o", color=line.get_color())
     ax.axhline(300, color="grey", lw=0.8, ls="--")
     ax.axvline(GOAL * baseline_s / 60, color="green", lw=0.8, ls=":", label=f"goal {GOAL}x")
-    ax.axvline(baseline_s / 60, color="red", lw=0.8, ls=":", label="classic recipe (est.)")
+    ax.axvline(baseline_s / 60, color="red", lw=0.8, ls=":", label="fast recipe, eager (est.)")
     ax.set_xlabel("wall time (min)")
     ax.set_ylabel("evaluation return (10 episodes)")
     ax.set_title("TD3 on BipedalWalker-v3: return against wall time (dot: 100-episode check)")
@@ -100,7 +143,10 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/time_to_solve"))
     parser.add_argument("--plot", type=Path, default=None, help="PNG of return against time")
     parser.add_argument("--json", type=Path, default=None, help="write every figure here")
-    parser.add_argument("--sb3-steps", type=int, default=1_500, help="timed SB3 steps; 0: skip")
+    parser.add_argument(
+        "--peer-steps", type=int, default=1_500, help="timed steps of each peer; 0: skip them"
+    )
+    parser.add_argument("--speed-steps", type=int, default=3_000, help="timed baseline steps")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
@@ -108,38 +154,48 @@ def main() -> int:
     print(f"CPU: {cpu_name()}; precision {precision} ({precision_reason(precision)})")
 
     # the classic recipe as td3.pt trained: one process, one thread, fp32, 400-300, batch 100
-    classic = steps_per_s("classic", "fp32", in_worker=False, steps=3_000)
-    baseline_s = CLASSIC_STEPS_TO_SOLVE / classic
-    print(f"classic recipe: {classic:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
-    sb3 = None
-    if args.sb3_steps:
-        sb3 = stable_baselines3(args.sb3_steps, 500, TD3Config(learning_starts=500))
-        print(f"SB3 TD3 (Zoo): {sb3:.1f} env steps/s -> {ZOO_STEPS_TO_300 / sb3 / 60:.1f} min")
+    classic = steps_per_s("classic", "fp32", in_worker=False, steps=args.speed_steps)
+    classic_s = CLASSIC_STEPS_TO_SOLVE / classic
+    print(f"classic recipe: {classic:.1f} env steps/s -> {classic_s / 60:.1f} min to solve")
+    # the fast recipe as session 6 timed it: worker collection, eager updates
+    fast = steps_per_s("fast", "fp32", in_worker=True, steps=args.speed_steps)
+    baseline_s = FAST_EAGER_STEPS_TO_SOLVE / fast
+    print(f"fast recipe, eager: {fast:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
+    peers = {}
+    if args.peer_steps:
+        zoo = TD3Config(learning_starts=500)
+        peers["SB3 TD3"] = (stable_baselines3(args.peer_steps, 500, zoo), ZOO_STEPS_TO_300)
+        peers["SBX TD3"] = (sbx_steps_per_s("TD3", args.peer_steps, 500), ZOO_STEPS_TO_300)
+        peers["SBX SAC"] = (sbx_steps_per_s("SAC", args.peer_steps, 500), ZOO_SAC_STEPS)
+        for name, (rate, steps) in peers.items():
+            print(f"{name} (Zoo): {rate:.1f} env steps/s -> {steps / rate / 60:.1f} min")
 
     results = []
     for seed in args.seeds:
         print(f"seed {seed}: training with the {args.recipe} recipe", flush=True)
         results.append(train_seed(seed, args.recipe, args.max_steps, args.out))
 
-    print(f"\n{'seed':>4} {'steps':>8} {'wall min':>9} {'check min':>9} {'ratio':>6} {'check':>7}")
+    print(f"\n{'seed':>4} {'steps':>8} {'wall min':>9} {'check min':>9} {'to fast':>8}", end="")
+    print(f" {'to classic':>10} {'check':>7}")
     ratios = []
     for r in results:
         if r["step"] is None:
             print(f"{r['seed']:>4} {'not solved in ' + str(args.max_steps):>34}")
             continue
-        ratio = r["wall_s"] / baseline_s
-        ratios.append(ratio)
+        ratios.append(r["wall_s"] / baseline_s)
         print(
             f"{r['seed']:>4} {r['step']:>8} {r['wall_s'] / 60:>9.1f} "
-            f"{r['checked_wall_s'] / 60:>9.1f} {ratio:>6.2f} {r['mean']:>7.1f}"
+            f"{r['checked_wall_s'] / 60:>9.1f} {ratios[-1]:>7.2f}x "
+            f"{r['wall_s'] / classic_s:>9.2f}x {r['mean']:>7.1f}"
         )
-    met = sum(ratio <= GOAL for ratio in ratios)
+    # a seed that did not solve counts as slower than any that did
+    median = float(np.median(ratios + [np.inf] * (len(results) - len(ratios))))
     print(
-        f"solved within {GOAL}x of the classic recipe's time: {met} of {len(results)} seeds "
-        f"(goal: 2 of 3); within {MOONSHOT}x: {sum(ratio <= MOONSHOT for ratio in ratios)}"
+        f"median time to solved: {median:.2f}x the fast recipe's eager time (goal {GOAL}x, "
+        f"moonshot {MOONSHOT}x); {len(ratios)} of {len(results)} seeds solved"
     )
-    if sb3:
-        print(f"SB3 estimate: {ZOO_STEPS_TO_300 / sb3 / baseline_s:.2f}x the classic recipe")
+    for name, (rate, steps) in peers.items():
+        print(f"{name} estimate: {steps / rate / baseline_s:.2f}x the fast recipe's eager time")
     if args.plot:
         plot(results, baseline_s, args.plot)
         print(f"plot: {args.plot}")
@@ -149,14 +205,18 @@ def main() -> int:
             "precision": precision,
             "recipe": args.recipe,
             "classic_steps_per_s": classic,
-            "classic_solve_s": baseline_s,
-            "sb3_steps_per_s": sb3,
-            "sb3_estimate_s": ZOO_STEPS_TO_300 / sb3 if sb3 else None,
+            "classic_solve_s": classic_s,
+            "fast_eager_steps_per_s": fast,
+            "fast_eager_solve_s": baseline_s,
+            "peers": {
+                name: {"steps_per_s": rate, "steps": steps, "estimate_s": steps / rate}
+                for name, (rate, steps) in peers.items()
+            },
             "seeds": results,
-            "median_ratio": float(np.median(ratios)) if ratios else None,
+            "median_ratio": median,
         }
         args.json.write_text(json.dumps(summary, indent=2))
-    return 0 if met >= 2 else 1
+    return 0 if median <= GOAL else 1
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ from walker_ros.testing import next_domain_id
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 
-# bench: (tiny arguments, a line its report always has); time_to_solve exits 1 when fewer
-# than 2 seeds solved, as none can in 300 steps.
+# bench: (tiny arguments, a line its report always has); time_to_solve exits 1 when the
+# median seed is not solved within the goal, as none can be in 300 steps.
 SMOKE = {
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
     "recipe_speed.py": (["--steps", "60", "--precisions", "fp32"], "recipe   precision"),
@@ -24,8 +24,11 @@ SMOKE = {
     "td3_speed.py": (["--steps", "20", "--warmup", "10"], "walker_ros TD3"),
     "soak.py": (["--minutes", "0.1", "--out", "{tmp}/soak"], "growth after warm-up"),
     "time_to_solve.py": (
-        ["--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs", "--sb3-steps", "20"],
-        "SB3 estimate",
+        [
+            *("--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs"),
+            *("--peer-steps", "70", "--speed-steps", "60"),
+        ],
+        "SBX SAC estimate",
     ),
     "realtime_under_load.py": (
         ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8"],
