@@ -114,17 +114,14 @@ def test_the_compiled_update_does_what_the_eager_one_does(config):
     assert compiled.training_state()["critic_optimizer"]["state"][0]["step"] == 21
 
 
-def test_auto_compiles_only_runs_long_enough_to_pay_for_it(monkeypatch):
+def test_compiling_is_asked_for_and_needs_a_cpp_compiler(monkeypatch):
     monkeypatch.setattr(hardware, "cpp_compiler", lambda: "/usr/bin/g++")
-    assert choose_compile("auto", hardware.COMPILE_PAYS_AFTER)[0]
-    compiled, reason = choose_compile("auto", hardware.COMPILE_PAYS_AFTER - 1)
-    assert not compiled and "too few" in reason
-    assert choose_compile("on", 10)[0] and not choose_compile("off", 10**6)[0]
+    assert choose_compile("on")[0] and not choose_compile("off")[0]
     monkeypatch.setattr(hardware, "cpp_compiler", lambda: None)
-    compiled, reason = choose_compile("on", 10**6)
+    compiled, reason = choose_compile("on")
     assert not compiled and "no C++ compiler" in reason
     with pytest.raises(ValueError, match="compile must be one of"):
-        choose_compile("yes", 10)
+        choose_compile("auto")
 
 
 def test_the_compiler_is_found_by_name_or_from_cxx(monkeypatch, tmp_path):
@@ -161,9 +158,9 @@ def train(tmp_path: Path, **config) -> tuple[list[str], dict]:
 
 
 def test_the_run_record_says_where_and_how_it_learned(tmp_path):
-    lines, record = train(tmp_path, compile="off", device="cpu")
+    lines, record = train(tmp_path, device="cpu")
     assert record["compiled"] is False and record["device"] == "cpu" and record["device_name"]
-    assert any(line.startswith("updates eager: compile off") for line in lines)
+    assert "updates eager (compile:=on compiles them)" in lines
 
 
 def test_a_compile_that_fails_leaves_the_run_learning_eager(tmp_path, monkeypatch):

@@ -57,10 +57,7 @@ def precision_reason(precision: str, flags: str | None = None) -> str:
     return "fp32: no native bf16 on this CPU" if not native else "fp32 asked for"
 
 
-COMPILES = ("auto", "on", "off")
-COMPILE_PAYS_AFTER = 20_000
-"""Updates ahead from which 'auto' compiles: compiling takes 5-20 s, and a compiled update of
-the fast nets saved about 1 ms on a 2-core EPYC (bench/recipe_speed.py)."""
+COMPILES = ("off", "on")
 CPP_COMPILERS = ("g++", "c++", "clang++")
 
 
@@ -70,19 +67,16 @@ def cpp_compiler() -> str | None:
     return next((path for name in names if (path := shutil.which(name))), None)
 
 
-def choose_compile(choice: str, updates_ahead: int) -> tuple[bool, str]:
-    """Whether TD3's updates run compiled (torch.compile), and why, in words."""
+def choose_compile(choice: str) -> tuple[bool, str]:
+    """Whether TD3's updates run compiled (torch.compile), and why, in words: 'on' where a C++
+    compiler is there to build the CPU kernels with."""
     if choice not in COMPILES:
         raise ValueError(f"compile must be one of {', '.join(COMPILES)}, not {choice!r}")
     if choice == "off":
-        return False, "eager: compile off asked for"
+        return False, "eager (compile:=on compiles them)"
     if cpp_compiler() is None:
         return False, "eager: no C++ compiler for torch.compile (g++, clang++ or $CXX)"
-    if choice == "on":
-        return True, "compiled: asked for"
-    if updates_ahead < COMPILE_PAYS_AFTER:
-        return False, f"eager: {updates_ahead} updates ahead, too few to pay for compiling"
-    return True, f"compiled: {updates_ahead} updates ahead"
+    return True, "compiled: the first ones compile, a stop meanwhile waits for it"
 
 
 def choose_device(choice: str = "auto"):

@@ -82,9 +82,9 @@ class TrainConfig:
     precision: str = "auto"
     """'auto': bf16 autocast where the CPU multiplies bf16 natively (AMX, AVX-512 BF16), else
     fp32 (and fp32 on a GPU); or 'fp32', 'bf16' (see hardware.choose_precision)."""
-    compile: str = "auto"
-    """'auto': TD3's updates run compiled (TD3.compile) when the run has enough updates ahead
-    to pay for compiling and a C++ compiler is there; or 'on', 'off' (hardware.choose_compile)."""
+    compile: str = "off"
+    """'on': TD3's updates run compiled (TD3.compile) where a C++ compiler is there; the first
+    compiled updates take seconds (a cold cache: tens), and a stop meanwhile waits for them."""
     device: str = "auto"
     """Where the learner and its replay buffer live: 'auto' (CUDA when torch sees a GPU, else
     the CPU), 'cpu', 'cuda' or 'cuda:N'. Collection and evaluation stay on the CPU."""
@@ -242,8 +242,7 @@ class _TD3Run:
         self.agent = TD3(obs_dim, act_dim, agent_cfg, cfg.seed, self.device)
         self.history = CommandHistory.length_for(self.agent.obs_dim)
         self.step, self.episode, self.updates_done = self._resume_or_start()
-        updates_ahead = max(0, cfg.total_steps - agent_cfg.learning_starts) - self.updates_done
-        self.compiled, reason = choose_compile(cfg.compile, updates_ahead)
+        self.compiled, reason = choose_compile(cfg.compile)
         if self.compiled:
             self.agent.compile()
         log(f"updates {reason}")

@@ -117,8 +117,9 @@ class TrainerNode(Node):
         )
         self.compile = declare_(
             "compile",
-            "auto",
-            "td3: auto (compiled updates when the run is long enough to pay), on or off",
+            "off",
+            "td3: on runs the updates compiled (torch.compile: about 1.9x the fast recipe's "
+            "speed; the first updates compile, and a stop meanwhile waits)",
             choices=COMPILES,
         )
         self.device = declare_(

@@ -1,0 +1,160 @@
+"""Walkers on several hosts, the ROS 2 way: network namespaces joined by a bridge stand for
+machines on one subnet, with `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`. A lockstep sim on one
+host and the policy on another give the in-process returns; a trainer on a third learns from
+sims on the other two. Root only (namespaces); every address stays inside the namespaces the
+test made, and deleting them removes their links and the bridge."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from processes import WALKER_ROS, Process, wait_for_bag
+
+from walker_ros import bags
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.learning.td3 import load_tensors
+from walker_ros.testing import next_domain_id
+
+IP = shutil.which("ip")
+SUBNET = "10.213.{tag}.{host}/24"
+
+
+def _ip(*args: str) -> None:
+    subprocess.run([IP, *args], check=True, capture_output=True, text=True)
+
+
+def _namespaces_work() -> str | None:
+    """None where this process can make network namespaces, else why not."""
+    if IP is None:
+        return "no `ip` command (iproute2)"
+    if os.geteuid() != 0:
+        return "network namespaces need root"
+    probe = f"wr_probe_{os.getpid()}"
+    try:
+        _ip("netns", "add", probe)
+    except subprocess.CalledProcessError as err:
+        return f"cannot make a network namespace here: {err.stderr.strip()}"
+    _ip("netns", "del", probe)
+    return None
+
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif((why := _namespaces_work()) is not None, reason=str(why)),
+]
+
+
+@dataclass
+class Host:
+    """A network namespace with one link to the bridge, as a machine on the subnet."""
+
+    namespace: str
+    address: str
+
+    def run(self, args: list[str], domain_id: int, cwd: Path) -> Process:
+        """`walker-ros ARGS...` on this host, discovering peers on its subnet."""
+        env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+        command = ["netns", "exec", self.namespace, str(WALKER_ROS), *args]
+        return Process(command, domain_id, cwd, program=Path(IP), env=env)
+
+
+@pytest.fixture
+def hosts() -> Iterator[list[Host]]:
+    """Three hosts on 10.213.T.0/24, bridged in a fourth namespace (the switch)."""
+    tag = os.getpid() % 250 + 1
+    switch = f"wr{tag}_switch"
+    names = [f"wr{tag}_host{i}" for i in range(1, 4)]
+    made: list[str] = []
+    try:
+        for namespace in [switch, *names]:
+            _ip("netns", "add", namespace)
+            made.append(namespace)
+            _ip("-n", namespace, "link", "set", "lo", "up")
+        _ip("-n", switch, "link", "add", "br0", "type", "bridge")
+        _ip("-n", switch, "link", "set", "br0", "up")
+        result = []
+        for i, namespace in enumerate(names, start=1):
+            _ip("-n", switch, "link", "add", f"port{i}", "type", "veth", "peer", "eth0",
+                "netns", namespace)  # fmt: skip
+            _ip("-n", switch, "link", "set", f"port{i}", "master", "br0", "up")
+            address = SUBNET.format(tag=tag, host=i)
+            _ip("-n", namespace, "addr", "add", address, "dev", "eth0")
+            _ip("-n", namespace, "link", "set", "eth0", "up", "multicast", "on")
+            _ip("-n", namespace, "route", "add", "224.0.0.0/4", "dev", "eth0")  # discovery
+            result.append(Host(namespace, address.split("/")[0]))
+        yield result
+    finally:
+        for namespace in reversed(made):
+            subprocess.run([IP, "netns", "del", namespace], capture_output=True)
+
+
+def stop_all(processes: list[Process]) -> str:
+    for process in processes:
+        process.stop(signal.SIGINT)
+    return "\n".join(process.output() for process in processes)
+
+
+def test_a_sim_on_one_host_walks_with_the_policy_on_another_as_in_process(hosts, tmp_path):
+    robot, brain, _ = hosts
+    domain_id, seed = next_domain_id(), 5
+    out = tmp_path / "bag"
+    sim_args = ["-p", "mode:=lockstep", "-p", f"seed:={seed}", "-p", "auto_reset:=false"]
+    wait = ["-p", "wait_for_subscribers:=[recorder]"]
+    processes = [
+        robot.run(["recorder", "--ros-args", "-p", f"output:={out}"], domain_id, tmp_path),
+        robot.run(["sim", "--ros-args", *sim_args, *wait], domain_id, tmp_path),
+        brain.run(["td3_policy", "--ros-args", *wait], domain_id, tmp_path),
+    ]
+    rows: list = []
+    try:
+        deadline = time.monotonic() + 60
+        while not out.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+
+        def episode_recorded(bag: Path) -> bool:
+            rows[:] = bags.episodes(bag).rows
+            return bool(rows)
+
+        recorded = out.exists() and wait_for_bag(out, tmp_path, episode_recorded, timeout=180)
+    finally:
+        output = stop_all(processes[::-1])  # the policy, the sim, then the recorder
+    assert recorded, output
+    local = evaluate(load_act("td3"), 1, seed=seed)
+    assert [rows[0].episode_return] == local.returns, output
+    assert [rows[0].outcome] == local.outcomes
+
+
+def test_a_trainer_on_a_third_host_learns_from_sims_on_the_other_two(hosts, tmp_path):
+    first, second, learner = hosts
+    domain_id = next_domain_id()
+    out = tmp_path / "run"
+    sim_args = ["--ros-args", "-p", "mode:=lockstep", "-r"]
+    sims = [
+        host.run(["sim", *sim_args, f"__ns:={ns}"], domain_id, tmp_path)
+        for host, ns in ((first, "/w1"), (second, "/w2"))
+    ]
+    params = [
+        *("source:=ros", "namespaces:=[/w1,/w2]", "total_steps:=600", "learning_starts:=300"),
+        *(f"output:={out}", "eval_interval:=0", "checkpoint_interval:=1000000"),
+    ]
+    trainer = learner.run(
+        ["trainer", "--ros-args", *[arg for p in params for arg in ("-p", p)]],
+        domain_id,
+        tmp_path,
+    )
+    try:
+        code = trainer.proc.wait(timeout=240)
+    finally:
+        trainer.stop(signal.SIGKILL)
+        output = stop_all(sims) + trainer.output()
+    assert code == 0, output
+    assert int(load_tensors(out / "checkpoint.pt")["step"]) >= 600, output
