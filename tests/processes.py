@@ -81,7 +81,7 @@ def wait_for_bag(
     out: Path, scratch: Path, check: Callable[[Path], bool], timeout: float = 120.0
 ) -> bool:
     """Whether the files of the bag `out`, still being written, pass `check` within `timeout`
-    s: a copy of them is reindexed (as after a kill) and checked, every half second. The
+    s: a copy of them is reindexed (as after a kill) and checked, every quarter second. The
     recorder flushes every second, and a reliable writer repairs what a starved reader lost
     only at its next heartbeat (Fast DDS: every 3 s), so what is sent is in the bag later."""
     deadline = time.monotonic() + timeout
@@ -95,7 +95,7 @@ def wait_for_bag(
         shutil.rmtree(copy)
         if time.monotonic() > deadline:
             return False
-        time.sleep(0.5)
+        time.sleep(0.25)
     return False
 
 

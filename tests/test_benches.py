@@ -30,6 +30,7 @@ SMOKE = {
         ],
         "SBX SAC estimate",
     ),
+    "trainer_over_ros.py": (["--sims", "1", "--steps", "50", "--start", "100"], "learning steps/s"),
     "realtime_under_load.py": (
         ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8"],
         "in process, the suite's rows",

@@ -66,6 +66,17 @@ class Host:
         command = ["netns", "exec", self.namespace, str(WALKER_ROS), *args]
         return Process(command, domain_id, cwd, program=Path(IP), env=env)
 
+    def _counter(self, name: str) -> int:
+        path = f"/sys/class/net/eth0/statistics/{name}"
+        command = [IP, "netns", "exec", self.namespace, "cat", path]
+        return int(subprocess.run(command, check=True, capture_output=True, text=True).stdout)
+
+    def bytes_sent(self) -> int:
+        return self._counter("tx_bytes")
+
+    def bytes_received(self) -> int:
+        return self._counter("rx_bytes")
+
 
 @pytest.fixture
 def hosts() -> Iterator[list[Host]]:
@@ -128,6 +139,10 @@ def test_a_sim_on_one_host_walks_with_the_policy_on_another_as_in_process(hosts,
     finally:
         output = stop_all(processes[::-1])  # the policy, the sim, then the recorder
     assert recorded, output
+    # Each step's sensor messages went out over the robot's link and a command came back
+    # (about 1.8 kB and 0.5 kB a step were seen), not through shared memory on this machine.
+    steps = rows[0].steps
+    assert robot.bytes_sent() > 500 * steps and robot.bytes_received() > 100 * steps
     local = evaluate(load_act("td3"), 1, seed=seed)
     assert [rows[0].episode_return] == local.returns, output
     assert [rows[0].outcome] == local.outcomes
