@@ -19,14 +19,17 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 # median seed is not solved within the goal, as none can be in 300 steps.
 SMOKE = {
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
-    "recipe_speed.py": (["--steps", "60", "--precisions", "fp32"], "recipe   precision"),
+    "recipe_speed.py": (
+        ["--steps", "200", "--recipes", "fast", "--precisions", "fp32"],
+        "compiling (fast, fp32)",
+    ),
     "recorder.py": (["--seconds", "1", "--rounds", "1"], "messages in the bags"),
     "td3_speed.py": (["--steps", "20", "--warmup", "10"], "walker_ros TD3"),
     "soak.py": (["--minutes", "0.1", "--out", "{tmp}/soak"], "growth after warm-up"),
     "time_to_solve.py": (
         [
             *("--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs"),
-            *("--peer-steps", "70", "--speed-steps", "60"),
+            *("--peer-steps", "70", "--speed-steps", "200"),
         ],
         "SBX SAC estimate",
     ),
