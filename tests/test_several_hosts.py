@@ -87,6 +87,7 @@ def hosts() -> Iterator[list[Host]]:
     made: list[str] = []
     try:
         for namespace in [switch, *names]:
+            subprocess.run([IP, "netns", "del", namespace], capture_output=True)  # a leftover
             _ip("netns", "add", namespace)
             made.append(namespace)
             _ip("-n", namespace, "link", "set", "lo", "up")
