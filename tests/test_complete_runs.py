@@ -83,17 +83,17 @@ def complete(bag: Path, steps: int) -> bool:
 
 
 def record_a_run(run_dir: Path) -> tuple[int, str]:
-    """A recorder, and a lockstep sim and the TD3 policy that wait for it: three processes
-    started together in a fresh domain. The sim stops after one episode (about 850 steps:
-    the robust model walks to the end; auto_reset off), the bag is checked as it is written,
-    then the three stop (policy, sim, recorder). Returns the steps and the processes' output."""
+    """A recorder, and a lockstep sim and a Q-learning policy that wait for it: three
+    processes started together in a fresh domain. The sim stops after one episode (1,600
+    steps: the policy stands; auto_reset off), the bag is checked as it is written, then the
+    three stop (policy, sim, recorder). Returns the steps and the processes' output."""
     domain_id = next_domain_id()
     out = run_dir / "bag"
     recorder = Process(["recorder", "--ros-args", "-p", f"output:={out}"], domain_id, run_dir)
     wait = ["-p", "wait_for_subscribers:=[recorder]"]
     sim_args = ["-p", "mode:=lockstep", "-p", "auto_reset:=false", *wait]
     sim = Process(["sim", "--ros-args", *sim_args], domain_id, run_dir)
-    policy = Process(["td3_policy", "--ros-args", *wait], domain_id, run_dir)
+    policy = Process(["qlearning_policy", "--ros-args", *wait], domain_id, run_dir)
     processes = [policy, sim, recorder]
     ended: list[int] = []
 
