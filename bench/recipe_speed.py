@@ -55,7 +55,7 @@ def steps_per_s(
             eval_interval=0,
             checkpoint_interval=10**9,
             precision=precision,
-            compile="on" if compiled else "off",
+            compile=compiled,
             collect_in_worker=in_worker,
         )
         TD3.update = timed_update

@@ -13,7 +13,7 @@ Zoo's 500k-step run (297.7 at its end: a lower bound). Draws return against wall
 
 Usage: python bench/time_to_solve.py [--seeds 0 1 2] [--recipe fast] [--max-steps 600000]
            [--out runs/time_to_solve] [--plot docs/time_to_solve.png] [--json FILE]
-           [--peer-steps 1500] [--compile on]
+           [--peer-steps 1500] [--eager]
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ def sbx_steps_per_s(algorithm: str, steps: int, warmup: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def train_seed(seed: int, recipe_name: str, max_steps: int, out: Path, compile: str) -> dict:
+def train_seed(seed: int, recipe_name: str, max_steps: int, out: Path, compile: bool) -> dict:
     recipe = RECIPES[recipe_name]
     folder = out / f"seed{seed}"
     cfg = TrainConfig(
@@ -147,7 +147,7 @@ def main() -> int:
     parser.add_argument(
         "--peer-steps", type=int, default=1_500, help="timed steps of each peer; 0: skip them"
     )
-    parser.add_argument("--compile", default="on", choices=["on", "off"], help="the updates")
+    parser.add_argument("--eager", action="store_true", help="train without compile:=true")
     parser.add_argument("--speed-steps", type=int, default=3_000, help="timed baseline steps")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -174,8 +174,9 @@ def main() -> int:
 
     results = []
     for seed in args.seeds:
-        print(f"seed {seed}: the {args.recipe} recipe, compile {args.compile}", flush=True)
-        results.append(train_seed(seed, args.recipe, args.max_steps, args.out, args.compile))
+        updates = "eager" if args.eager else "compiled"
+        print(f"seed {seed}: the {args.recipe} recipe, {updates} updates", flush=True)
+        results.append(train_seed(seed, args.recipe, args.max_steps, args.out, not args.eager))
 
     print(f"\n{'seed':>4} {'steps':>8} {'wall min':>9} {'check min':>9} {'to fast':>8}", end="")
     print(f" {'to classic':>10} {'check':>7}")

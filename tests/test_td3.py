@@ -116,12 +116,10 @@ def test_the_compiled_update_does_what_the_eager_one_does(config):
 
 def test_compiling_is_asked_for_and_needs_a_cpp_compiler(monkeypatch):
     monkeypatch.setattr(hardware, "cpp_compiler", lambda: "/usr/bin/g++")
-    assert choose_compile("on")[0] and not choose_compile("off")[0]
+    assert choose_compile(True)[0] and not choose_compile(False)[0]
     monkeypatch.setattr(hardware, "cpp_compiler", lambda: None)
-    compiled, reason = choose_compile("on")
+    compiled, reason = choose_compile(True)
     assert not compiled and "no C++ compiler" in reason
-    with pytest.raises(ValueError, match="compile must be one of"):
-        choose_compile("auto")
 
 
 def test_the_compiler_is_found_by_name_or_from_cxx(monkeypatch, tmp_path):
@@ -160,7 +158,7 @@ def train(tmp_path: Path, **config) -> tuple[list[str], dict]:
 def test_the_run_record_says_where_and_how_it_learned(tmp_path):
     lines, record = train(tmp_path, device="cpu")
     assert record["compiled"] is False and record["device"] == "cpu" and record["device_name"]
-    assert "updates eager (compile:=on compiles them)" in lines
+    assert "updates eager (compile:=true compiles them)" in lines
 
 
 def test_a_compile_that_fails_leaves_the_run_learning_eager(tmp_path, monkeypatch):
@@ -169,7 +167,7 @@ def test_a_compile_that_fails_leaves_the_run_learning_eager(tmp_path, monkeypatc
 
     monkeypatch.setattr(TD3, "compile", lambda self: setattr(self, "_critic_step", broken))
     monkeypatch.setattr(hardware, "cpp_compiler", lambda: "/usr/bin/g++")
-    lines, _record = train(tmp_path, compile="on")
+    lines, _record = train(tmp_path, compile=True)
     failed = [line for line in lines if "compiling failed" in line]
     assert failed == [
         "compiling failed (RuntimeError: InductorError: no C++ compiler works): updates eager"

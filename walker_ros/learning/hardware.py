@@ -57,7 +57,6 @@ def precision_reason(precision: str, flags: str | None = None) -> str:
     return "fp32: no native bf16 on this CPU" if not native else "fp32 asked for"
 
 
-COMPILES = ("off", "on")
 CPP_COMPILERS = ("g++", "c++", "clang++")
 
 
@@ -67,16 +66,14 @@ def cpp_compiler() -> str | None:
     return next((path for name in names if (path := shutil.which(name))), None)
 
 
-def choose_compile(choice: str) -> tuple[bool, str]:
-    """Whether TD3's updates run compiled (torch.compile), and why, in words: 'on' where a C++
-    compiler is there to build the CPU kernels with."""
-    if choice not in COMPILES:
-        raise ValueError(f"compile must be one of {', '.join(COMPILES)}, not {choice!r}")
-    if choice == "off":
-        return False, "eager (compile:=on compiles them)"
+def choose_compile(wanted: bool) -> tuple[bool, str]:
+    """Whether TD3's updates run compiled (torch.compile), and why, in words: where asked for
+    and a C++ compiler is there to build the CPU kernels with."""
+    if not wanted:
+        return False, "eager (compile:=true compiles them)"
     if cpp_compiler() is None:
         return False, "eager: no C++ compiler for torch.compile (g++, clang++ or $CXX)"
-    return True, "compiled: the first ones compile, a stop meanwhile waits for it"
+    return True, "compiled: the first ones compile, and a stop meanwhile waits for them"
 
 
 def choose_device(choice: str = "auto"):

@@ -82,8 +82,8 @@ class TrainConfig:
     precision: str = "auto"
     """'auto': bf16 autocast where the CPU multiplies bf16 natively (AMX, AVX-512 BF16), else
     fp32 (and fp32 on a GPU); or 'fp32', 'bf16' (see hardware.choose_precision)."""
-    compile: str = "off"
-    """'on': TD3's updates run compiled (TD3.compile) where a C++ compiler is there; the first
+    compile: bool = False
+    """True: TD3's updates run compiled (TD3.compile) where a C++ compiler is there; the first
     compiled updates take seconds (a cold cache: tens), and a stop meanwhile waits for them."""
     device: str = "auto"
     """Where the learner and its replay buffer live: 'auto' (CUDA when torch sees a GPU, else

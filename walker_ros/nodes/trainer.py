@@ -14,7 +14,7 @@ from walker_ros import contract
 from walker_ros.deployment.models import model_path
 from walker_ros.errors import ModelError
 from walker_ros.learning.collection import EnvSpec
-from walker_ros.learning.hardware import COMPILES, PRECISIONS, choose_device
+from walker_ros.learning.hardware import PRECISIONS, choose_device
 from walker_ros.learning.recipes import RECIPES
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
@@ -117,10 +117,9 @@ class TrainerNode(Node):
         )
         self.compile = declare_(
             "compile",
-            "off",
-            "td3: on runs the updates compiled (torch.compile: about 1.9x the fast recipe's "
+            False,
+            "td3: run the updates compiled (torch.compile: about 1.7x the fast recipe's "
             "speed; the first updates compile, and a stop meanwhile waits)",
-            choices=COMPILES,
         )
         self.device = declare_(
             "device", "auto", "td3: auto (CUDA when torch sees a GPU, else cpu), cpu or cuda[:N]"
