@@ -168,6 +168,7 @@ def test_a_compile_that_fails_leaves_the_run_learning_eager(tmp_path, monkeypatc
     monkeypatch.setattr(TD3, "compile", lambda self: setattr(self, "_critic_step", broken))
     monkeypatch.setattr(hardware, "cpp_compiler", lambda: "/usr/bin/g++")
     lines, _record = train(tmp_path, compile=True)
+    assert json.loads((tmp_path / "config.json").read_text())["compiled"] is False
     failed = [line for line in lines if "compiling failed" in line]
     assert failed == [
         "compiling failed (RuntimeError: InductorError: no C++ compiler works): updates eager"

@@ -246,7 +246,8 @@ class _TD3Run:
         if self.compiled:
             self.agent.compile()
         log(f"updates {reason}")
-        self._write_config(precision)
+        self.precision = precision
+        self._write_config()
         self.episodes_log = _CsvLog(self.out / "episodes.csv", EPISODE_FIELDS)
         self.evals_log = _CsvLog(self.out / "evals.csv", EVAL_FIELDS)
         evals = _read_csv(self.out / "evals.csv")
@@ -295,11 +296,11 @@ class _TD3Run:
                 agent.update()
         return 0, 0, 0
 
-    def _write_config(self, precision: str) -> None:
+    def _write_config(self) -> None:
         record = {
             "train": dataclasses.asdict(self.cfg),
             "td3": dataclasses.asdict(self.agent.config),
-            "precision": precision,
+            "precision": self.precision,
             "compiled": self.compiled,
             "device": str(self.device),
             "device_name": device_name(self.device),
@@ -355,6 +356,7 @@ class _TD3Run:
             lines = str(err).strip().splitlines() or [""]
             self.log(f"compiling failed ({type(err).__name__}: {lines[0]}): updates eager")
             self.compiled = False
+            self._write_config()  # the run record says how it learns
             self.agent.eager()
             return self.agent.update()
 
