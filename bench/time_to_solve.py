@@ -6,7 +6,7 @@ For each seed it reports the wall time and env steps of the snapshot that passed
 (the check runs beside the training, in the evaluator process) and their ratio to two
 baselines, each its env steps/s measured here (bench/recipe_speed.py's measurement) times the
 steps it needed: the classic recipe (td3.pt's, 340,000 steps) and the fast recipe with eager
-updates (session 6's default: 170,000 steps, the median of its three seeds). The peers,
+updates (session 4's default: 170,000 steps, the median of its three seeds). The peers,
 estimated the same way: Stable-Baselines3's TD3 and SBX's (JAX) TD3 with the RL Zoo settings
 times the Zoo's ~743k steps to a rolling 300, and SBX's SAC with the Zoo settings times the
 Zoo's 500k-step run (297.7 at its end: a lower bound). Draws return against wall time.
@@ -159,7 +159,7 @@ def main() -> int:
     classic = steps_per_s("classic", "fp32", in_worker=False, steps=args.speed_steps)
     classic_s = CLASSIC_STEPS_TO_SOLVE / classic
     print(f"classic recipe: {classic:.1f} env steps/s -> {classic_s / 60:.1f} min to solve")
-    # the fast recipe as session 6 timed it: worker collection, eager updates
+    # the fast recipe as session 4 timed it: worker collection, eager updates
     fast = steps_per_s("fast", "fp32", in_worker=True, steps=args.speed_steps)
     baseline_s = FAST_EAGER_STEPS_TO_SOLVE / fast
     print(f"fast recipe, eager: {fast:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")

@@ -106,7 +106,7 @@ class Critic(nn.Module):
 class TwinCritic(nn.Module):
     """The twin critics Q1 and Q2 as one module: each layer holds both critics' weights
     stacked ([2, out, in]), so one batched matmul (baddbmm) runs a layer of both. Eager torch
-    on a CPU spends most of a small update on per-op overhead; this halves the critic ops.
+    on a CPU spends much of a small update on per-op overhead; this halves the critic ops.
     Parameters in Critic's order (fc1 weight, fc1 bias, ..., out bias), each a stack of two."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int]):
