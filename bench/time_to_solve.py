@@ -11,9 +11,13 @@ estimated the same way: Stable-Baselines3's TD3 and SBX's (JAX) TD3 with the RL 
 times the Zoo's ~743k steps to a rolling 300, and SBX's SAC with the Zoo settings times the
 Zoo's 500k-step run (297.7 at its end: a lower bound). Draws return against wall time.
 
+The seeds are independent pieces: `--address` runs them as Ray tasks on a cluster, two CPUs
+each (the learner and its collector), every seed's folder on the node that ran it. The default
+`--jobs 1` trains them here one after the other, so that no seed's time shares the cores.
+
 Usage: python bench/time_to_solve.py [--seeds 0 1 2] [--recipe fast] [--max-steps 600000]
            [--out runs/time_to_solve] [--plot docs/time_to_solve.png] [--json FILE]
-           [--peer-steps 1500] [--eager]
+           [--peer-steps 1500] [--eager] [--jobs 1] [--address HOST:PORT]
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from recipe_speed import steps_per_s
 from stable_baselines3.common.noise import NormalActionNoise
 from td3_speed import stable_baselines3
 
+from walker_ros.evaluation import fanout
 from walker_ros.learning.collection import EnvSpec
 from walker_ros.learning.hardware import choose_precision, cpu_name, precision_reason
 from walker_ros.learning.recipes import RECIPES
@@ -106,6 +111,7 @@ def train_seed(seed: int, recipe_name: str, max_steps: int, out: Path, compile: 
     start = time.perf_counter()
     train_td3(EnvSpec(), cfg, agent_cfg, log=lambda line: print(f"  seed {seed}: {line}"))
     result = {"seed": seed, "total_wall_s": round(time.perf_counter() - start, 1)}
+    result["node"] = fanout.this_node()
     solved = folder / "solved.json"
     result |= json.loads(solved.read_text()) if solved.exists() else {"step": None}
     result["evals"] = read_evals(folder)
@@ -149,6 +155,7 @@ def main() -> int:
     )
     parser.add_argument("--eager", action="store_true", help="train without compile:=true")
     parser.add_argument("--speed-steps", type=int, default=3_000, help="timed baseline steps")
+    fanout.add_arguments(parser, "seeds (two CPUs each)", jobs=1)
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
@@ -172,14 +179,19 @@ def main() -> int:
         for name, (rate, steps) in peers.items():
             print(f"{name} (Zoo): {rate:.1f} env steps/s -> {steps / rate / 60:.1f} min")
 
-    results = []
-    for seed in args.seeds:
-        updates = "eager" if args.eager else "compiled"
-        print(f"seed {seed}: the {args.recipe} recipe, {updates} updates", flush=True)
-        results.append(train_seed(seed, args.recipe, args.max_steps, args.out, not args.eager))
+    updates = "eager" if args.eager else "compiled"
+    print(f"seeds {args.seeds}: the {args.recipe} recipe, {updates} updates", flush=True)
+    out = args.out.resolve()
+    pieces = [(seed, args.recipe, args.max_steps, out, not args.eager) for seed in args.seeds]
+    try:
+        with fanout.Fanout(args.jobs, args.address, cpus_per_piece=2) as fan:
+            results = fan.map(train_seed, pieces, names=[f"seed {s}" for s in args.seeds])
+    except fanout.TaskFailed as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
 
     print(f"\n{'seed':>4} {'steps':>8} {'wall min':>9} {'check min':>9} {'to fast':>8}", end="")
-    print(f" {'to classic':>10} {'check':>7}")
+    print(f" {'to classic':>10} {'check':>7}  node")
     ratios = []
     for r in results:
         if r["step"] is None:
@@ -189,7 +201,7 @@ def main() -> int:
         print(
             f"{r['seed']:>4} {r['step']:>8} {r['wall_s'] / 60:>9.1f} "
             f"{r['checked_wall_s'] / 60:>9.1f} {ratios[-1]:>7.2f}x "
-            f"{r['wall_s'] / classic_s:>9.2f}x {r['mean']:>7.1f}"
+            f"{r['wall_s'] / classic_s:>9.2f}x {r['mean']:>7.1f}  {r['node']}"
         )
     # a seed that did not solve counts as slower than any that did
     median = float(np.median(ratios + [np.inf] * (len(results) - len(ratios))))

@@ -302,12 +302,15 @@ def test_robustness_suite_prints_a_row_per_level(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
-def test_robustness_targets_run_in_two_processes_as_in_one(capsys):
+def test_robustness_targets_run_on_a_local_ray_as_in_one_process(capsys, monkeypatch):
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
     argv = ["robustness", "--policy", "random", "--episodes", "1", "--targets", "--json"]
     assert cli.main([*argv, "--jobs", "2"]) == 0
     two = json.loads(capsys.readouterr().out)["policies"]["random"]
+    assert {r.pop("node") for r in two} == {"127.0.0.1"}  # Ray's node, kept on loopback
     assert cli.main([*argv, "--jobs", "1"]) == 0
-    assert json.loads(capsys.readouterr().out)["policies"]["random"] == two
+    one = json.loads(capsys.readouterr().out)["policies"]["random"]
+    assert [{k: v for k, v in r.items() if k != "node"} for r in one] == two
     assert {r["condition"] for r in two} == {r.condition for r in SUITE}
     assert all(r["middle"] or r["condition"] in ("nominal", "combined") for r in two)
 

@@ -38,19 +38,21 @@ def test_the_lowest_middle_fall_rate_wins_then_the_best_worst_level(
 ):
     for name in [*ROWS, "checkpoint.pt", "actor_final.pt"]:
         (tmp_path / name).touch()
+    rows = select_robust.target_rows()[:4]  # as many as suite_rows gives
     scored = []
 
-    def run_suite(policy, model, episodes, seed, jobs, rows):
+    def run_row(policy, model, row, episodes, seed):
         assert (policy, episodes, seed) == ("td3", 3, 7)
-        assert rows == select_robust.target_rows()
         scored.append(Path(model).name)
-        return ROWS[Path(model).name]
+        return ROWS[Path(model).name][rows.index(row)]
 
-    monkeypatch.setattr(select_robust, "run_suite", run_suite)
-    args = [str(tmp_path), "--episodes", "3", "--seed", "7", "--from-step", "15000"]
+    monkeypatch.setattr(select_robust, "target_rows", lambda: rows)
+    monkeypatch.setattr(select_robust, "run_row", run_row)
+    args = [str(tmp_path), "--episodes", "3", "--seed", "7", "--from-step", "15000", "--jobs", "1"]
     assert select_robust.main(args) == 0
     out, err = capsys.readouterr()
-    assert scored == ["actor_0020000.pt", "actor_0040000.pt", "target_0020000.pt"]
+    in_order = ["actor_0020000.pt", "actor_0040000.pt", "target_0020000.pt"]
+    assert scored == [name for name in in_order for _ in rows]
     assert out.splitlines() == [
         "step,actor,nominal,middle_mean,middle_min,middle_fall_rate,combined",
         "20000,actor,300.0,270.0,250.0,0.05,280.0",

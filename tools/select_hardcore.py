@@ -4,7 +4,9 @@ a selection seed; the highest mean wins, then the fewest falls. Prints one CSV l
 snapshot and the choice. Not a test.
 
 Usage: python tools/select_hardcore.py RUN/snapshots [--episodes 30] [--seed 2000000]
-       [--from-step 0] [--jobs 2] > selection.csv
+       [--from-step 0] [--jobs 2] [--address HOST:PORT] > selection.csv
+
+Snapshots are independent pieces: they run as Ray tasks (walker_ros.evaluation.fanout).
 """
 
 from __future__ import annotations
@@ -12,11 +14,10 @@ from __future__ import annotations
 import argparse
 import re
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
 from pathlib import Path
 
 from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation import fanout
 from walker_ros.evaluation.evaluate import evaluate
 
 SNAPSHOT = re.compile(r"(?P<actor>actor|target)_(?P<step>\d+)\.pt")
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=2_000_000)
     parser.add_argument("--from-step", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=2)
+    fanout.add_arguments(parser, "snapshots")
     args = parser.parse_args(argv)
     paths = sorted(p for p in args.snapshots.glob("*.pt") if SNAPSHOT.fullmatch(p.name))
     paths = [p for p in paths if int(SNAPSHOT.fullmatch(p.name)["step"]) >= args.from_step]
@@ -49,16 +50,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no snapshots in {args.snapshots}", file=sys.stderr)
         return 2
     print(",".join(FIELDS), flush=True)
-    rows = []
-    with ProcessPoolExecutor(args.jobs) if args.jobs > 1 else nullcontext() as pool:
-        if pool is None:
-            scores = (score(p, args.episodes, args.seed) for p in paths)
-        else:
-            futures = [pool.submit(score, p, args.episodes, args.seed) for p in paths]
-            scores = (future.result() for future in futures)
-        for row in scores:
-            rows.append(row)
-            print(",".join(str(row[k]) for k in FIELDS), flush=True)
+
+    def scored(_: int, row: dict) -> None:
+        print(",".join(str(row[k]) for k in FIELDS), flush=True)
+
+    pieces = [(p, args.episodes, args.seed) for p in paths]
+    try:
+        with fanout.Fanout(args.jobs, args.address) as fan:
+            rows = fan.map(score, pieces, scored, [p.name for p in paths], in_order=True)
+    except fanout.TaskFailed as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     choice = best(rows)
     print(f"# chosen: {choice['actor']}_{choice['step']:07d}.pt", flush=True)
     return 0

@@ -4,7 +4,10 @@ selection seed; the lowest mean fall rate over the middle levels wins, then the 
 middle-level mean. Prints one CSV line per snapshot and the choice. Not a test.
 
 Usage: python tools/select_robust.py RUN/snapshots [--episodes 10] [--seed 2000000]
-       [--from-step 0] [--jobs 2] > selection.csv
+       [--from-step 0] [--jobs 2] [--address HOST:PORT] > selection.csv
+
+Every snapshot's rows are independent pieces: they run as Ray tasks
+(walker_ros.evaluation.fanout), all snapshots at once.
 """
 
 from __future__ import annotations
@@ -14,19 +17,15 @@ import re
 import sys
 from pathlib import Path
 
-from walker_ros.evaluation.robustness import run_suite, target_rows
+from walker_ros.evaluation import fanout
+from walker_ros.evaluation.robustness import run_row, target_rows
 
 FIELDS = ("step", "actor", "nominal", "middle_mean", "middle_min", "middle_fall_rate", "combined")
 SNAPSHOT = re.compile(r"(?P<actor>actor|target)_(?P<step>\d+)\.pt")
 
 
-def score(path: Path, episodes: int, seed: int, jobs: int) -> dict:
-    """One snapshot's CSV fields from the suite's target rows."""
-    return summarize(path, run_suite("td3", str(path), episodes, seed, jobs, rows=target_rows()))
-
-
 def summarize(path: Path, rows: list[dict]) -> dict:
-    """The CSV fields of the snapshot at `path` from its `run_suite` rows."""
+    """The CSV fields of the snapshot at `path` from its target rows' results."""
     middle = [r for r in rows if r["middle"]]
     by_condition = {r["condition"]: r for r in rows}
     match = SNAPSHOT.fullmatch(path.name)
@@ -52,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=2_000_000)
     parser.add_argument("--from-step", type=int, default=0, help="skip earlier snapshots")
-    parser.add_argument("--jobs", type=int, default=2, help="processes (rows at once)")
+    fanout.add_arguments(parser, "rows")
     args = parser.parse_args(argv)
     paths = sorted(
         p
@@ -63,10 +62,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no actor_N.pt or target_N.pt in {args.snapshots}", file=sys.stderr)
         return 2
     print(",".join(FIELDS), flush=True)
+    rows = target_rows()
+    pieces = [("td3", str(p), r, args.episodes, args.seed) for p in paths for r in rows]
+    names = [f"{p.name} row {r.condition!r} {r.level}" for p in paths for r in rows]
+    results: list[dict] = []
     scores = []
-    for path in paths:
-        scores.append(score(path, args.episodes, args.seed, args.jobs))
-        print(",".join(str(scores[-1][f]) for f in FIELDS), flush=True)
+
+    def scored(_: int, result: dict) -> None:
+        results.append(result)
+        if len(results) % len(rows) == 0:  # a snapshot's last row: its line
+            path = paths[len(scores)]
+            scores.append(summarize(path, results[-len(rows) :]))
+            print(",".join(str(scores[-1][f]) for f in FIELDS), flush=True)
+
+    try:
+        with fanout.Fanout(args.jobs, args.address) as fan:
+            fan.map(run_row, pieces, scored, names, in_order=True)
+    except fanout.TaskFailed as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     best = choose(scores)
     print(f"# chosen: {best['actor']} at step {best['step']}", file=sys.stderr)
     return 0

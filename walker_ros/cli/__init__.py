@@ -7,6 +7,7 @@ import importlib
 import sys
 
 from walker_ros.errors import ModelError
+from walker_ros.evaluation.fanout import TaskFailed
 from walker_ros.executables import EXECUTABLES
 from walker_ros.nodes import entry
 
@@ -47,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     except ModelError as err:  # a missing, corrupt or mismatched model or checkpoint file
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except TaskFailed as err:  # a piece of a fanned-out run (a Ray task) failed where it ran
+        print(f"error: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -2,22 +2,22 @@
 
 A fixed suite: nominal, each condition of `walker_ros.robot.perturbations` at two or three levels
 (the middle one is the level the targets name), and a combined row. Every row runs the same
-episodes (`evaluate` from one seed), so rows and policies compare on equal terms.
+episodes (`evaluate` from one seed), so rows and policies compare on equal terms. Rows are
+independent pieces: they run as Ray tasks (`walker_ros.evaluation.fanout`), and each records
+the node it ran on.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 from tqdm import tqdm
 
 from walker_ros.deployment.policies import POLICIES, load_act
+from walker_ros.evaluation import fanout
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.robot.perturbations import Conditions, observation_noise
 
@@ -74,11 +74,12 @@ def run_row(
     policy: str, model: str | None, row: Row, episodes: int, seed: int, hardcore: bool = False
 ) -> dict:
     """One row's summary (a fresh policy: its command history starts empty), on the normal
-    or the hardcore terrain."""
+    or the hardcore terrain, and the node it ran on."""
     act = load_act(policy, model, seed)
     conditions = Conditions.parse(row.values)
     summary = evaluate(act, episodes, seed, hardcore, conditions=conditions).summary()
-    return {"condition": row.condition, "level": row.level, "middle": row.middle, **summary}
+    row_fields = {"condition": row.condition, "level": row.level, "middle": row.middle}
+    return {**row_fields, **summary, "node": fanout.this_node()}
 
 
 def target_rows() -> tuple[Row, ...]:
@@ -91,28 +92,17 @@ def run_suite(
     model: str | None,
     episodes: int,
     seed: int,
-    jobs: int = 1,
+    fan: fanout.Fanout | None = None,
     progress=None,
     rows: tuple[Row, ...] = SUITE,
     hardcore: bool = False,
 ) -> list[dict]:
-    """Every row of `rows`, in order, on the normal or the hardcore terrain; rows run in `jobs`
-    processes."""
-    args = (episodes, seed, hardcore)
-    if jobs <= 1:
-        return _collect((run_row(policy, model, r, *args) for r in rows), progress)
-    with ProcessPoolExecutor(jobs) as pool:
-        futures = [pool.submit(run_row, policy, model, r, *args) for r in rows]
-        return _collect((f.result() for f in futures), progress)
-
-
-def _collect(results: Iterable[dict], progress) -> list[dict]:
-    collected = []
-    for result in results:
-        collected.append(result)
-        if progress is not None:
-            progress(result)
-    return collected
+    """Every row of `rows`, in order, on the normal or the hardcore terrain; the rows run on
+    `fan` (default: one after the other here), `progress(row)` as each ends."""
+    pieces = [(policy, model, r, episodes, seed, hardcore) for r in rows]
+    names = [f"{policy} row {r.condition!r} {r.level}" for r in rows]
+    done = None if progress is None else (lambda _, result: progress(result))
+    return (fan or fanout.Fanout()).map(run_row, pieces, done, names)
 
 
 def format_table(label: str, rows: list[dict]) -> str:
@@ -191,9 +181,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--episodes", type=int, default=100, help="episodes per row (100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every row's episodes (0)")
-    parser.add_argument(
-        "--jobs", type=int, default=min(2, os.cpu_count() or 1), help="processes (rows at once)"
-    )
+    fanout.add_arguments(parser, "rows")
     parser.add_argument(
         "--targets", action="store_true", help="only nominal, the middle levels and combined"
     )
@@ -235,7 +223,8 @@ def main(args: argparse.Namespace) -> int:
             return 2
         rows = tuple(r for r in rows if r.condition in args.condition)
     total = len(rows) * args.episodes * len(args.policy)
-    with tqdm(total=total, unit="ep", file=sys.stderr, desc="robustness") as bar:
+    fan = fanout.Fanout(args.jobs, args.address)
+    with fan, tqdm(total=total, unit="ep", file=sys.stderr, desc="robustness") as bar:
         for policy, model in zip(args.policy, models):
             label = policy if model is None else f"{policy} ({model})"
 
@@ -244,7 +233,7 @@ def main(args: argparse.Namespace) -> int:
                 bar.update(row["episodes"])
 
             results[label] = run_suite(
-                policy, model, args.episodes, args.seed, args.jobs, progress, rows, args.hardcore
+                policy, model, args.episodes, args.seed, fan, progress, rows, args.hardcore
             )
     if args.plot:
         plot(results, args.plot)

@@ -110,6 +110,8 @@ CONDITIONS = (
 )
 BY_NAME = {c.name: c for c in CONDITIONS}
 NOISE_SENSORS = tuple(c.name for c in CONDITIONS if c.name.startswith("noise."))
+# Conditions that draw from the episode's RNG at steps, not only at resets.
+STEP_DRAWS = (*NOISE_SENSORS, "effort_noise", "command_drop", "command_late", "push_impulse")
 
 # How many SI units of each sensor make one observation unit (BipedalWalker.step's scales;
 # joint and velocity noise use the first component's: the hips', the forward speed's).
@@ -204,6 +206,11 @@ class Conditions:
     @property
     def nominal(self) -> bool:
         return not self.spans
+
+    @property
+    def draws_at_steps(self) -> bool:
+        """Whether an episode's draws depend on the steps before it, not only on the resets."""
+        return any(name in self.spans for name in STEP_DRAWS)
 
     def draw(self, rng: np.random.Generator) -> dict[str, float]:
         """One episode's values of every condition, in CONDITIONS order (fixed draw order)."""

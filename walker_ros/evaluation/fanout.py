@@ -1,0 +1,179 @@
+"""An experiment's independent pieces (episodes, rows, snapshots, seeds): one after the other in
+this process, or as Ray tasks, on a local Ray this command starts or on a cluster by address.
+
+`--jobs 1` without an address runs in process (no Ray start-up); `--jobs N` starts a local
+Ray with N CPUs, kept on loopback; `--address` (or `RAY_ADDRESS`) joins that cluster and uses
+all of it. Results come back in the pieces' order whoever ran them, so they equal the serial
+run's for the same seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+# A local Ray on Linux listens and connects on the host's address unless told to stay on
+# loopback; the usage report would phone home. Neither for a Ray this command starts.
+LOCAL_RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+class TaskFailed(Exception):
+    """A piece failed where it ran; the message names the piece, the node and the cause."""
+
+
+def add_arguments(parser: argparse.ArgumentParser, pieces: str, jobs: int | None = None) -> None:
+    """--jobs (default `jobs`, else this machine's CPUs up to 2) and --address."""
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=jobs or min(2, os.cpu_count() or 1),
+        help=f"{pieces} at once on a local Ray; 1: one after the other here, no Ray",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="a Ray cluster to run on (host:port of its head; default $RAY_ADDRESS)",
+    )
+
+
+def this_node() -> str:
+    """Where a piece runs: the Ray node's address in a Ray task, else this host's name."""
+    ray = sys.modules.get("ray")  # a Ray task has it imported; nothing else needs it
+    if ray is not None and ray.is_initialized():
+        return ray.util.get_node_ip_address()
+    return socket.gethostname()
+
+
+class Fanout:
+    """Runs `fn(*args)` for each args tuple; `with Fanout(jobs, address) as fan: fan.map(...)`."""
+
+    def __init__(self, jobs: int = 1, address: str | None = None, cpus_per_piece: int = 1):
+        if jobs < 1:
+            raise ValueError("jobs must be at least 1")
+        self.jobs = jobs
+        self.cpus_per_piece = cpus_per_piece
+        self.address = address or os.environ.get("RAY_ADDRESS") or None
+        self.uses_ray = self.address is not None or jobs > 1
+        self._started = False
+
+    def __enter__(self) -> Fanout:
+        if self.uses_ray:
+            self._start_ray()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._started:
+            import ray
+
+            ray.shutdown()
+            self._started = False
+
+    def _start_ray(self) -> None:
+        import logging
+
+        if self.address is None:
+            for name, value in LOCAL_RAY_ENV.items():
+                os.environ.setdefault(name, value)
+        import ray
+
+        if ray.is_initialized():  # a caller's own Ray (a notebook, a test): use it as it is
+            return
+        if self.address:
+            options = {"address": self.address}
+        else:
+            options = {"num_cpus": self.jobs * self.cpus_per_piece}
+        # Token authentication is on; its notice at start-up says so on every run.
+        logging.getLogger("ray._private.authentication").setLevel(logging.ERROR)
+        ray.init(
+            **options,
+            include_dashboard=False,
+            logging_level=logging.WARNING,
+            log_to_driver=True,
+        )
+        self._started = True
+
+    def map(
+        self,
+        fn: Callable[..., Any],
+        pieces: Sequence[tuple],
+        on_result: Callable[[int, Any], None] | None = None,
+        names: Sequence[str] | None = None,
+        in_order: bool = False,
+    ) -> list:
+        """`fn(*piece)` for every piece, in the pieces' order; `on_result(index, result)` as
+        each one ends (`in_order`: as soon as the pieces before it have too). A failure raises
+        TaskFailed."""
+        names = names or [f"piece {i}" for i in range(len(pieces))]
+        if on_result is not None and in_order and self.uses_ray:
+            on_result = _in_order(on_result)
+        if not self.uses_ray:
+            results = []
+            for index, piece in enumerate(pieces):
+                try:
+                    results.append(fn(*piece))
+                except Exception as err:
+                    raise TaskFailed(f"{names[index]} failed: {_cause(err)}") from err
+                if on_result is not None:
+                    on_result(index, results[-1])
+            return results
+        return self._map_on_ray(fn, pieces, on_result, names)
+
+    def _map_on_ray(self, fn, pieces, on_result, names) -> list:
+        import ray
+
+        module = sys.modules.get(fn.__module__)
+        if module is not None and not fn.__module__.startswith(("walker_ros.", "__main__")):
+            # a script's or a test's function: its module is not importable where tasks run
+            ray.cloudpickle.register_pickle_by_value(module)
+        task = ray.remote(_on_node).options(
+            num_cpus=self.cpus_per_piece, max_retries=0, name=fn.__name__
+        )
+        pending = {task.remote(fn, *piece): i for i, piece in enumerate(pieces)}
+        results: list = [None] * len(pieces)
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            index = pending.pop(done[0])
+            try:
+                results[index] = ray.get(done[0])
+            except ray.exceptions.RayError as err:
+                for ref in pending:
+                    ray.cancel(ref, force=True)
+                cause = getattr(err, "cause", None)
+                where = str(cause) if isinstance(cause, TaskFailed) else _cause(err).splitlines()[0]
+                raise TaskFailed(f"{names[index]} failed {where}") from None
+            if on_result is not None:
+                on_result(index, results[index])
+        return results
+
+
+def _in_order(on_result: Callable[[int, Any], None]) -> Callable[[int, Any], None]:
+    """`on_result` called in index order: each result waits for those before it."""
+    waiting: dict[int, Any] = {}
+    next_index = 0
+
+    def arrived(index: int, result: Any) -> None:
+        nonlocal next_index
+        waiting[index] = result
+        while next_index in waiting:
+            on_result(next_index, waiting.pop(next_index))
+            next_index += 1
+
+    return arrived
+
+
+def _on_node(fn: Callable[..., Any], *args):
+    """A Ray task: the piece with DDS kept on this node, as every entry point keeps it; its
+    failure says where it happened."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    try:
+        return fn(*args)
+    except Exception as err:
+        raise TaskFailed(f"on Ray node {this_node()}: {_cause(err)}") from None
+
+
+def _cause(err: BaseException) -> str:
+    return f"{type(err).__name__}: {err}"
