@@ -51,13 +51,19 @@ def this_node() -> str:
 class Fanout:
     """Runs `fn(*args)` for each args tuple; `with Fanout(jobs, address) as fan: fan.map(...)`."""
 
-    def __init__(self, jobs: int = 1, address: str | None = None, cpus_per_piece: int = 1):
+    def __init__(
+        self,
+        jobs: int = 1,
+        address: str | None = None,
+        cpus_per_piece: int = 1,
+        always_ray: bool = False,
+    ):
         if jobs < 1:
             raise ValueError("jobs must be at least 1")
         self.jobs = jobs
         self.cpus_per_piece = cpus_per_piece
         self.address = address or os.environ.get("RAY_ADDRESS") or None
-        self.uses_ray = self.address is not None or jobs > 1
+        self.uses_ray = always_ray or self.address is not None or jobs > 1
         self._started = False
 
     def __enter__(self) -> Fanout:

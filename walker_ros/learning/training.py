@@ -196,6 +196,7 @@ def train_td3(
     log: Callable[[str], None] = print,
     on_episode: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] = lambda: False,
+    on_eval: Callable[[dict], None] | None = None,
 ) -> TD3:
     """Train until cfg.total_steps, cfg.target_return or should_stop(), resuming from
     out_dir/checkpoint.pt; one update per env transition. An env that cannot go on
@@ -204,8 +205,9 @@ def train_td3(
     `env` is an Env, a list of Envs stepped in turn (one transition from each per round, as a
     vector env), or a picklable factory of Envs such as EnvSpec: with cfg.collect_in_worker a
     worker process steps that env while this one updates, and another runs the evaluations.
+    `on_eval(row)` gets each evaluation's evals.csv row.
     """
-    run = _TD3Run(env, cfg, agent_cfg, log, on_episode)
+    run = _TD3Run(env, cfg, agent_cfg, log, on_episode, on_eval)
     try:
         run.learn(should_stop)
     finally:
@@ -216,10 +218,10 @@ def train_td3(
 class _TD3Run:
     """One call of train_td3: the learner, its logs and the processes that serve it."""
 
-    def __init__(self, env, cfg: TrainConfig, agent_cfg, log, on_episode):
+    def __init__(self, env, cfg: TrainConfig, agent_cfg, log, on_episode, on_eval=None):
         torch.set_num_threads(cfg.torch_threads)
         torch.set_flush_denormal(True)  # subnormal Adam state is slow on CPU
-        self.cfg, self.log, self.on_episode = cfg, log, on_episode
+        self.cfg, self.log, self.on_episode, self.on_eval = cfg, log, on_episode, on_eval
         self.out = Path(cfg.out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         self.checkpoint = self.out / "checkpoint.pt"
@@ -438,15 +440,16 @@ class _TD3Run:
                 record["checked_wall_s"] = round(time.perf_counter() - self.start_time, 1)
                 (self.out / "solved.json").write_text(json.dumps(record, indent=2))
             return
-        self.evals_log.write(
-            {k: job[k] for k in ("step", "episode", "wall_s")}
-            | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
-        )
+        row = {k: job[k] for k in ("step", "episode", "wall_s")}
+        row |= {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+        self.evals_log.write(row)
         self.log(f"step {job['step']}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
         self.bar.set_postfix_str(f"eval {summary['mean']:.1f}")
         if summary["mean"] > self.best_mean:
             self.best_mean = summary["mean"]
             save_tensors(job["policy"], self.out / "best.pt")
+        if self.on_eval is not None:
+            self.on_eval(row)
         if (
             cfg.target_return is not None
             and summary["mean"] >= cfg.target_return
