@@ -1,11 +1,13 @@
 """Walkers on several hosts, the ROS 2 way: network namespaces joined by a bridge stand for
 machines on one subnet, with `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`. A lockstep sim on one
 host and the policy on another give the in-process returns; a trainer on a third learns from
-sims on the other two. Root only (namespaces); every address stays inside the namespaces the
-test made, and deleting them removes their links and the bridge."""
+sims on the other two; a Ray cluster with its head on one host and a worker on another runs a
+robustness suite's rows on both. Root only (namespaces); every address stays inside the
+namespaces the test made, and deleting them removes their links and the bridge."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -21,10 +23,12 @@ from processes import WALKER_ROS, Process, wait_for_bag
 from walker_ros import bags
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.evaluation.robustness import run_suite, target_rows
 from walker_ros.learning.td3 import load_tensors
 from walker_ros.testing import next_domain_id
 
 IP = shutil.which("ip")
+RAY = WALKER_ROS.parent / "ray"
 SUBNET = "10.213.{tag}.{host}/24"
 
 
@@ -174,3 +178,37 @@ def test_a_trainer_on_a_third_host_learns_from_sims_on_the_other_two(hosts, tmp_
         output = stop_all(sims) + trainer.output()
     assert code == 0, output
     assert int(load_tensors(out / "checkpoint.pt")["step"]) >= 600, output
+
+
+def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(hosts, tmp_path):
+    head, worker, _ = hosts
+    domain_id = next_domain_id()
+    # Token authentication on every node: `ray start` makes ~/.ray/auth_token on the head.
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    address = f"{head.address}:6379"
+
+    def ray_start(host: Host, *args: str) -> Process:
+        command = ["netns", "exec", host.namespace, str(RAY), "start", "--block"]
+        command += ["--node-ip-address", host.address, "--num-cpus", "1", *args]
+        return Process(command, domain_id, tmp_path, program=Path(IP), env=env)
+
+    nodes = [ray_start(head, "--head", "--port", "6379", "--include-dashboard=false")]
+    try:
+        assert nodes[0].wait_for("Ray runtime started", 90), nodes[0].output()
+        nodes.append(ray_start(worker, "--address", address))
+        assert nodes[1].wait_for("Ray runtime started", 90), nodes[1].output()
+        args = ["robustness", "--policy", "td3", "--episodes", "2", "--targets", "--json"]
+        command = ["netns", "exec", head.namespace, str(WALKER_ROS), *args, "--address", address]
+        run = subprocess.run(
+            [IP, *command], env={**env, "ROS_DOMAIN_ID": str(domain_id)},
+            capture_output=True, text=True, timeout=300, cwd=tmp_path,
+        )  # fmt: skip
+    finally:
+        for node in nodes:
+            node.stop(signal.SIGTERM)  # `ray start --block` stops its node's processes
+    assert run.returncode == 0, run.stderr
+    rows = json.loads(run.stdout)["policies"]["td3"]
+    assert {r.pop("node") for r in rows} == {head.address, worker.address}
+    here = run_suite("td3", None, 2, 0, rows=target_rows())
+    assert rows == [{k: v for k, v in r.items() if k != "node"} for r in here]
