@@ -18,6 +18,7 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 # bench: (tiny arguments, a line its report always has); time_to_solve exits 1 when the
 # median seed is not solved within the goal, as none can be in 300 steps.
 SMOKE = {
+    "fanout_cost.py": (["--episodes", "1", "--jobs", "2"], "with start and stop"),
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
     "recipe_speed.py": (
         ["--steps", "200", "--recipes", "fast", "--precisions", "fp32"],

@@ -12,6 +12,7 @@ import os
 import shutil
 import signal
 import subprocess
+import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -187,10 +188,12 @@ def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(hosts,
     env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("RAY_ADDRESS", None)
     address = f"{head.address}:6379"
+    temp_dir = tempfile.mkdtemp(prefix="wr_ray_")  # short: Ray's socket paths live in it
 
     def ray_start(host: Host, *args: str) -> Process:
         command = ["netns", "exec", host.namespace, str(RAY), "start", "--block"]
-        command += ["--node-ip-address", host.address, "--num-cpus", "1", *args]
+        command += ["--node-ip-address", host.address, "--num-cpus", "1"]
+        command += ["--temp-dir", temp_dir, *args]
         return Process(command, domain_id, tmp_path, program=Path(IP), env=env)
 
     nodes = [ray_start(head, "--head", "--port", "6379", "--include-dashboard=false")]
@@ -207,6 +210,7 @@ def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(hosts,
     finally:
         for node in nodes:
             node.stop(signal.SIGTERM)  # `ray start --block` stops its node's processes
+        shutil.rmtree(temp_dir, ignore_errors=True)
     assert run.returncode == 0, run.stderr
     rows = json.loads(run.stdout)["policies"]["td3"]
     assert {r.pop("node") for r in rows} == {head.address, worker.address}

@@ -90,8 +90,8 @@ class Fanout:
             return
         if self.address:
             options = {"address": self.address}
-        else:
-            options = {"num_cpus": self.jobs * self.cpus_per_piece}
+        else:  # a Ray of its own, even where `ray start` left a cluster's address behind
+            options = {"address": "local", "num_cpus": self.jobs * self.cpus_per_piece}
         # Token authentication is on; its notice at start-up says so on every run.
         logging.getLogger("ray._private.authentication").setLevel(logging.ERROR)
         ray.init(
