@@ -75,9 +75,11 @@ def test_four_tiny_trials_under_asha_give_a_table_and_the_trainers_params(
         assert len(evals) - 1 == int(row["last_step"]) // 200
     # One trial at a time and seeded training: ASHA stops the same two at the first rung.
     assert sorted(r["status"] for r in rows) == ["completed"] * 2 + ["stopped by ASHA"] * 2
-    best = max(rows, key=lambda r: float(r["best_eval_mean"]))
-    table = [line for line in capsys.readouterr().out.splitlines() if ": best eval" in line]
-    assert len(table) == 4 and table[0].startswith(f"{best['trial']}: best eval")
+    # The best: of those that went furthest, the highest last evaluation.
+    best = max(rows, key=lambda r: (int(r["last_step"]), float(r["eval_mean"])))
+    assert best["status"] == "completed"
+    table = [line for line in capsys.readouterr().out.splitlines() if ": eval " in line]
+    assert len(table) == 4 and table[0].startswith(f"{best['trial']}: eval")
 
     params = yaml.safe_load((out / "best.yaml").read_text())["trainer"]["ros__parameters"]
     assert params["actor_lr"] == pytest.approx(float(best["param.actor_lr"]))

@@ -179,21 +179,18 @@ def run_search(
                 **{f"param.{k}": v for k, v in result.config.items()},
                 "last_step": metrics.get("step"),
                 METRIC: metrics.get(METRIC),
-                "best_eval_mean": _best(result),
                 "status": status,
             }
         )
-    scored = [r for r in rows if r["best_eval_mean"] is not None]
+    scored = [r for r in rows if r[METRIC] is not None]
     if not scored:
         raise RuntimeError("no trial reached an evaluation")
-    return rows, max(scored, key=lambda r: r["best_eval_mean"])
+    return rows, max(scored, key=rank)
 
 
-def _best(result) -> float | None:
-    history = result.metrics_dataframe
-    if history is None or METRIC not in history:
-        return None
-    return float(history[METRIC].max())
+def rank(row: dict) -> tuple:
+    """ASHA's order: the trials that went furthest, then their last evaluation mean."""
+    return (row["last_step"], row[METRIC])
 
 
 def best_params_file(search: Search, best: dict, out: Path) -> str:
@@ -206,7 +203,7 @@ def best_params_file(search: Search, best: dict, out: Path) -> str:
     params["output"] = str(out / "best_run")
     header = (
         f"# walker-ros tune: the best of {search.settings['samples']} trials (evaluation mean "
-        f"{best['best_eval_mean']:.1f} within {search.settings['total_steps']} steps).\n"
+        f"{best[METRIC]:.1f} at step {best['last_step']}).\n"
         f"#   walker-ros trainer --ros-args --params-file {out / 'best.yaml'}\n"
     )
     return header + yaml.safe_dump({"trainer": {"ros__parameters": params}}, sort_keys=False)
@@ -246,10 +243,9 @@ def main(args: argparse.Namespace) -> int:
         writer.writeheader()
         writer.writerows(rows)
     (out / "best.yaml").write_text(best_params_file(search, best, out.resolve()))
-    for row in sorted(rows, key=lambda r: -(r["best_eval_mean"] or -1e9)):
+    for row in sorted(rows, key=lambda r: rank(r) if r[METRIC] is not None else (-1, 0.0))[::-1]:
         params = ", ".join(f"{k[6:]}={v}" for k, v in row.items() if k.startswith("param."))
-        mean = "-" if row["best_eval_mean"] is None else f"{row['best_eval_mean']:.1f}"
-        status = f"{row['status']} at step {row['last_step']}"
-        print(f"{row['trial']}: best eval {mean}, {status}: {params}")
+        mean = "-" if row[METRIC] is None else f"{row[METRIC]:.1f}"
+        print(f"{row['trial']}: eval {mean} at step {row['last_step']}, {row['status']}: {params}")
     print(f"results: {out / 'results.csv'}; best: {out / 'best.yaml'}")
     return 0
