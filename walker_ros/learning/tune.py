@@ -242,7 +242,7 @@ def main(args: argparse.Namespace) -> int:
         writer = csv.DictWriter(f, fields)
         writer.writeheader()
         writer.writerows(rows)
-    (out / "best.yaml").write_text(best_params_file(search, best, out.resolve()))
+    (out / "best.yaml").write_text(best_params_file(search, best, out))
     for row in sorted(rows, key=lambda r: rank(r) if r[METRIC] is not None else (-1, 0.0))[::-1]:
         params = ", ".join(f"{k[6:]}={v}" for k, v in row.items() if k.startswith("param."))
         mean = "-" if row[METRIC] is None else f"{row[METRIC]:.1f}"
