@@ -4,6 +4,7 @@ never here)."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -63,3 +64,21 @@ def test_the_bench_runs_in_smoke_mode(bench, tmp_path):
     assert result.returncode == (1 if bench == "time_to_solve.py" else 0), result.stdout
     assert expected in result.stdout, result.stdout + result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.slow
+def test_the_time_to_solve_seeds_run_as_ray_tasks(tmp_path):
+    summary = tmp_path / "summary.json"
+    args = ["--seeds", "0", "1", "--max-steps", "300", "--out", str(tmp_path / "runs")]
+    args += ["--peer-steps", "0", "--speed-steps", "200", "--jobs", "2", "--json", str(summary)]
+    env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())}
+    env.pop("RAY_ADDRESS", None)
+    result = subprocess.run(
+        [sys.executable, str(BENCH / "time_to_solve.py"), *args],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env,
+    )  # fmt: skip
+    assert result.returncode == 1, result.stdout + result.stderr  # none solves in 300 steps
+    seeds = json.loads(summary.read_text())["seeds"]
+    assert [(s["seed"], s["node"]) for s in seeds] == [(0, "127.0.0.1"), (1, "127.0.0.1")]
+    for seed in (0, 1):
+        assert (tmp_path / "runs" / f"seed{seed}" / "checkpoint.pt").is_file()
