@@ -94,6 +94,47 @@ def test_transitions_added_together_are_those_added_one_at_a_time_around_the_rin
     assert torch.equal(many.rewards[2, 0], torch.tensor(rows[2][22, 0], dtype=torch.float32))
 
 
+def stream_buffer(capacity: int) -> ReplayBuffer:
+    """Rows 0-4: episode A (terminates at row 2) then episode B; row 5 starts episode C
+    (its obs is not row 4's next obs: a truncation, or another env's stream). obs of step t
+    is [t], reward t + 1."""
+    buffer = ReplayBuffer(1, 1, capacity, torch.Generator())
+    starts = {0: 0.0, 3: 10.0, 5: 20.0}  # row: the episode's first observation
+    obs = 0.0
+    for t in range(7):
+        obs = starts.get(t, obs)
+        buffer.add([obs], [0.0], t + 1.0, [obs + 1.0], t == 2)
+        obs += 1.0
+    return buffer
+
+
+def test_n_step_targets_sum_the_rewards_of_one_stream_up_to_its_end():
+    gamma = 0.5
+    obs, _, rewards, next_obs, continues = stream_buffer(10).n_step_batch(torch.arange(7), 3, gamma)
+    assert obs[:, 0].tolist() == [0, 1, 2, 10, 11, 20, 21]
+    # row 0: 1 + .5*2 + .25*3, ending in row 2's terminal step; row 3: 4 + .5*5, as row 5 is
+    # another stream; row 5: 6 + .5*7, the newest row
+    assert rewards[:, 0].tolist() == [2.75, 3.5, 3.0, 6.5, 5.0, 9.5, 7.0]
+    assert next_obs[:, 0].tolist() == [3, 3, 3, 12, 12, 22, 22]
+    assert continues[:, 0].tolist() == [0.0, 0.0, 0.0, 0.25, 0.5, 0.25, 0.5]
+
+
+def test_n_step_targets_follow_the_ring_and_stop_at_its_newest_row():
+    ring = stream_buffer(5)  # rows 5 and 6 overwrote rows 0 and 1: the oldest is row 2
+    _, _, rewards, next_obs, continues = ring.n_step_batch(torch.tensor([2, 3, 4, 0, 1]), 3, 0.5)
+    assert rewards[:, 0].tolist() == [3.0, 6.5, 5.0, 9.5, 7.0]  # rows 2, 3, 4, 5, 6
+    assert next_obs[:, 0].tolist() == [3, 12, 12, 22, 22]
+    assert continues[:, 0].tolist() == [0.0, 0.25, 0.5, 0.25, 0.5]
+
+
+def test_one_step_targets_are_the_n_step_targets_of_n_1():
+    buffer = stream_buffer(10)
+    one = buffer.n_step_batch(torch.arange(7), 1, 0.98)
+    rows = buffer.table[torch.arange(7)].split(buffer.widths, dim=1)
+    for a, b in zip(one, (*rows[:4], 0.98 * (1.0 - rows[4]))):
+        assert torch.equal(a, b)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("config", [{}, {"critic_warmup": 3}], ids=["plain", "critic_warmup"])
 def test_the_compiled_update_does_what_the_eager_one_does(config):

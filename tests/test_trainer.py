@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from walker_ros import contract
 from walker_ros.deployment.models import model_path
 from walker_ros.learning.tabular import MonteCarlo, QLearning
-from walker_ros.learning.td3 import TD3, load_tensors
+from walker_ros.learning.td3 import TD3, ReplayBuffer, load_tensors
 from walker_ros.learning.training import train_tabular
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
@@ -294,6 +294,22 @@ def test_a_run_can_start_from_the_shipped_robust_actor(ros, tmp_path):
     missing = tiny_td3(tmp_path / "o", init_policy=str(tmp_path / "none.pt"))
     with pytest.raises(StartupError, match="model file not found"):
         ros.add(TrainerNode, parameter_overrides=missing).train(lambda: False)
+
+
+def test_n_step_targets_reach_the_learner(ros, tmp_path, monkeypatch):
+    sampled = []
+    original = ReplayBuffer.sample_n_step
+
+    def sample_n_step(buffer, batch_size, n, gamma):
+        sampled.append(n)
+        return original(buffer, batch_size, n, gamma)
+
+    monkeypatch.setattr(ReplayBuffer, "sample_n_step", sample_n_step)
+    out = tmp_path / "run"
+    overrides = tiny_td3(out, n_step=3, eval_interval=0, total_steps=200, parallel=False)
+    ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
+    assert json.loads(load_tensors(out / "final.pt")["config"])["n_step"] == 3
+    assert sampled == [3] * 100  # one n-step batch per update past learning_starts
 
 
 @pytest.mark.parametrize("shipped", ["nominal", "robust"])

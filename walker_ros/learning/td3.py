@@ -60,6 +60,10 @@ class TD3Config:
     squared distance of its actions from the starting actor's (TD3+BC's term, alpha = 1 /
     anchor, with the starting actor in place of a dataset's actions): it improves near where
     it began. 0: plain TD3."""
+    n_step: int = 1
+    """Rewards summed into each critic target: the target of step t bootstraps from the
+    state n steps later, or fewer where the episode ends or the buffer's next row is not the
+    same stream's next step (ReplayBuffer.n_step_batch)."""
 
 
 class Actor(nn.Module):
@@ -200,6 +204,39 @@ class ReplayBuffer:
         idx = torch.randint(0, self.size, (batch_size,), generator=self.generator)
         return self.table[idx.to(self.table.device)].split(self.widths, dim=1)
 
+    def sample_n_step(self, batch_size: int, n: int, gamma: float) -> tuple[torch.Tensor, ...]:
+        idx = torch.randint(0, self.size, (batch_size,), generator=self.generator)
+        return self.n_step_batch(idx.to(self.table.device), n, gamma)
+
+    def n_step_batch(self, idx: torch.Tensor, n: int, gamma: float) -> tuple[torch.Tensor, ...]:
+        """(obs, actions, rewards, next_obs, continues) of the rows `idx`, each with up to n
+        rewards: row i + j adds its reward (discounted gamma^j) while it is the next step of
+        the same stream (it is in the buffer, the step before it did not terminate, and its
+        observation is the one that step ended in). `continues` is gamma^k (1 - terminated)
+        of the last of the k steps summed: a target is rewards + continues * Q(next_obs)."""
+        obs, actions, rewards, next_obs, terminated = self.table[idx].split(self.widths, dim=1)
+        rewards, next_obs = rewards.clone(), next_obs.clone()
+        continues = gamma * (1.0 - terminated)
+        newer = (
+            (self.pos - 1 - idx) % self.capacity
+            if self.size == self.capacity
+            else (self.size - 1 - idx)
+        )  # rows written after row i
+        running = terminated[:, 0] == 0
+        discount = gamma
+        for j in range(1, n):
+            row_obs, _, row_reward, row_next, row_terminated = self.table[
+                (idx + j) % self.capacity
+            ].split(self.widths, dim=1)
+            follows = running & (newer >= j) & (row_obs == next_obs).all(dim=1)
+            step = follows[:, None]
+            rewards = torch.where(step, rewards + discount * row_reward, rewards)
+            next_obs = torch.where(step, row_next, next_obs)
+            continues = torch.where(step, discount * gamma * (1.0 - row_terminated), continues)
+            running = follows & (row_terminated[:, 0] == 0)
+            discount *= gamma
+        return obs, actions, rewards, next_obs, continues
+
     def state_dict(self) -> dict:
         n = self.size  # clone: torch.save of a slice writes the whole preallocated storage
         state = {name: getattr(self, name)[:n].cpu().clone() for name in self.COLUMNS}
@@ -255,11 +292,14 @@ class TD3:
         """One critic step, and every `policy_delay` steps an actor and target step. The
         losses come back as 0-dim tensors: reading one (`.item()`) waits for a GPU."""
         cfg = self.config
-        obs, actions, rewards, next_obs, terminated = self.buffer.sample(cfg.batch_size)
+        if cfg.n_step > 1:
+            batch = self.buffer.sample_n_step(cfg.batch_size, cfg.n_step, cfg.gamma)
+        else:
+            obs, actions, rewards, next_obs, terminated = self.buffer.sample(cfg.batch_size)
+            batch = obs, actions, rewards, next_obs, cfg.gamma * (1.0 - terminated)
+        obs, actions = batch[:2]
         noise = torch.randn(actions.shape, generator=self.generator).to(self.device)
-        losses = {
-            "critic_loss": self._critic_step(obs, actions, rewards, next_obs, terminated, noise)
-        }
+        losses = {"critic_loss": self._critic_step(*batch, noise)}
         self.updates += 1
         if self.updates % cfg.policy_delay == 0:
             actor_learns = self.updates > cfg.critic_warmup
@@ -292,16 +332,17 @@ class TD3:
     def _autocast(self):
         return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
 
-    def _critic_loss(self, critic, obs, actions, rewards, next_obs, terminated, noise):
+    def _critic_loss(self, critic, obs, actions, rewards, next_obs, continues, noise):
         """The sum of the two critics' mean squared errors against the clipped double-Q
-        target of the smoothed target policy; `critic` is the module or a functional call."""
+        target of the smoothed target policy; `critic` is the module or a functional call;
+        `continues` is the discount of the bootstrap, 0 after a terminal step."""
         cfg = self.config
         with self._autocast():
             with torch.no_grad():
                 noise = (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
                 next_actions = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
                 target_q = self.critic_target(next_obs, next_actions).min(dim=0).values
-                y = rewards + cfg.gamma * (1.0 - terminated) * target_q
+                y = rewards + continues * target_q
             return 2.0 * F.mse_loss(critic(obs, actions), y.expand(2, -1, -1))
 
     def _actor_loss(self, actor, obs):

@@ -25,7 +25,14 @@ from walker_ros.learning.td3 import TD3Config
 from walker_ros.learning.training import TrainConfig, train_td3
 
 # Trainer parameters a search may vary, and what each sets: TD3Config's field or the run's.
-AGENT_PARAMETERS = ("actor_lr", "batch_size", "learning_starts", "critic_warmup", "hidden")
+AGENT_PARAMETERS = (
+    "actor_lr",
+    "batch_size",
+    "learning_starts",
+    "critic_warmup",
+    "hidden",
+    "n_step",
+)
 RUN_PARAMETERS = ("fall_reward", "command_history", "seed")
 SETTINGS = {  # the search file's fixed settings and their defaults
     "recipe": "fast",

@@ -95,6 +95,9 @@ class TrainerNode(Node):
         self.critic_warmup = declare_(
             "critic_warmup", 0, "td3: first updates that train only the critics", minimum=0
         )
+        self.n_step = declare_(
+            "n_step", 1, "td3: rewards summed into each critic target (n-step returns)", minimum=1
+        )
         self.anchor = declare_(
             "anchor",
             0.0,
@@ -254,6 +257,7 @@ class TrainerNode(Node):
             actor_lr=self.actor_lr,
             hidden=tuple(self.hidden),
             critic_warmup=self.critic_warmup,
+            n_step=self.n_step,
             anchor=self.anchor,
         )
         try:
