@@ -4,6 +4,7 @@ results equal the serial run's for the same seeds."""
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 from scripts import load_script
@@ -71,6 +72,20 @@ def local_ray():
     with fan:
         yield fan
     mp.undo()
+
+
+def test_a_local_ray_stays_on_loopback_though_ray_was_imported_first(monkeypatch):
+    import ray
+    from ray._private import ray_constants
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.delenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", raising=False)
+    monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", True)  # as Linux imports it
+    with fanout.Fanout(2) as fan:
+        assert ray.util.get_node_ip_address() == "127.0.0.1"
+        assert fan.map(fanout.this_node, [()]) == ["127.0.0.1"]
+    assert ray_constants.ENABLE_RAY_CLUSTER is True  # the process as it was
+    assert "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER" not in os.environ
 
 
 @pytest.mark.slow

@@ -24,6 +24,7 @@ from processes import WALKER_ROS, Process, wait_for_bag
 from walker_ros import bags
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.evaluation.fanout import LOCAL_RAY_ENV
 from walker_ros.evaluation.robustness import run_suite, target_rows
 from walker_ros.learning.td3 import load_tensors
 from walker_ros.testing import next_domain_id
@@ -186,7 +187,8 @@ def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(hosts,
     domain_id = next_domain_id()
     # Token authentication on every node: `ray start` makes ~/.ray/auth_token on the head.
     env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_USAGE_STATS_ENABLED": "0"}
-    env.pop("RAY_ADDRESS", None)
+    for name in ("RAY_ADDRESS", *LOCAL_RAY_ENV):  # a cluster across hosts, not one kept local
+        env.pop(name, None)
     address = f"{head.address}:6379"
     temp_dir = tempfile.mkdtemp(prefix="wr_ray_")  # short: Ray's socket paths live in it
 

@@ -65,6 +65,8 @@ class Fanout:
         self.address = address or os.environ.get("RAY_ADDRESS") or None
         self.uses_ray = always_ray or self.address is not None or jobs > 1
         self._started = False
+        self._set_env: list[str] = []
+        self._cluster_flag: bool | None = None
 
     def __enter__(self) -> Fanout:
         if self.uses_ray:
@@ -77,14 +79,29 @@ class Fanout:
 
             ray.shutdown()
             self._started = False
+        for name in self._set_env:  # the process as it was
+            os.environ.pop(name, None)
+        self._set_env.clear()
+        if self._cluster_flag is not None:
+            from ray._private import ray_constants
+
+            ray_constants.ENABLE_RAY_CLUSTER = self._cluster_flag
+            self._cluster_flag = None
 
     def _start_ray(self) -> None:
         import logging
 
-        if self.address is None:
-            for name, value in LOCAL_RAY_ENV.items():
-                os.environ.setdefault(name, value)
+        if self.address is None:  # for the processes Ray starts, and for Ray if not yet imported
+            self._set_env = [name for name in LOCAL_RAY_ENV if name not in os.environ]
+            os.environ.update({name: LOCAL_RAY_ENV[name] for name in self._set_env})
         import ray
+
+        if self.address is None and os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] == "0":
+            from ray._private import ray_constants
+
+            # Ray read the variable when it was first imported, perhaps before this.
+            self._cluster_flag = ray_constants.ENABLE_RAY_CLUSTER
+            ray_constants.ENABLE_RAY_CLUSTER = False
 
         if ray.is_initialized():  # a caller's own Ray (a notebook, a test): use it as it is
             return
@@ -149,8 +166,10 @@ class Fanout:
                 for ref in pending:
                     ray.cancel(ref, force=True)
                 cause = getattr(err, "cause", None)
-                where = str(cause) if isinstance(cause, TaskFailed) else _cause(err).splitlines()[0]
-                raise TaskFailed(f"{names[index]} failed {where}") from None
+                if isinstance(cause, TaskFailed):  # the piece raised: where and why
+                    raise TaskFailed(f"{names[index]} failed {cause}") from None
+                # Ray could not run it (a worker or node died): its first line
+                raise TaskFailed(f"{names[index]} failed: {_cause(err).splitlines()[0]}") from None
             if on_result is not None:
                 on_result(index, results[index])
         return results

@@ -142,15 +142,15 @@ def run_search(
     search: Search, out: Path, jobs: int, address: str | None = None
 ) -> tuple[list[dict], dict]:
     """Run the trials; (a row per trial, the best trial's row)."""
-    from ray import tune
-    from ray.tune.schedulers import ASHAScheduler
-    from ray.tune.search.basic_variant import BasicVariantGenerator
-
     from walker_ros.evaluation.fanout import Fanout
 
     s = search.settings
     out = out.resolve()
     with Fanout(jobs, address, always_ray=True):  # Ray Tune, also for one trial at a time
+        from ray import tune  # imported once the Fanout has set up a local Ray's environment
+        from ray.tune.schedulers import ASHAScheduler
+        from ray.tune.search.basic_variant import BasicVariantGenerator
+
         scheduler = ASHAScheduler(
             time_attr="step",
             max_t=s["total_steps"],
