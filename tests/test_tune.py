@@ -50,6 +50,15 @@ def test_a_bad_search_file_is_one_error_line(tmp_path, capsys, text, message):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_search_whose_trials_cannot_evaluate_is_refused_before_it_starts(tmp_path, capsys):
+    path = tmp_path / "space.yaml"
+    path.write_text("space: {actor_lr: 0.001}")
+    args = ["tune", "--space", str(path), "--out", str(tmp_path / "out"), "--total-steps", "5000"]
+    assert cli.main(args) == 2
+    assert "need 0 < eval_interval <= grace_period <= total_steps" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_defaults_fill_what_the_file_leaves_out(tmp_path):
     path = tmp_path / "space.yaml"
     path.write_text("space: {fall_reward: {uniform: [-30, -5]}}")

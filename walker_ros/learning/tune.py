@@ -191,7 +191,8 @@ def run_search(
         )
     scored = [r for r in rows if r[METRIC] is not None]
     if not scored:
-        raise RuntimeError("no trial reached an evaluation")
+        errors = sorted({r["status"] for r in rows if r["status"].startswith("error")})
+        raise SearchError(f"no trial reached an evaluation ({', '.join(errors) or 'no errors'})")
     return rows, max(scored, key=rank)
 
 
@@ -238,12 +239,24 @@ def main(args: argparse.Namespace) -> int:
         return 2
     overrides = {"samples": args.samples, "total_steps": args.total_steps}
     search.settings.update({k: v for k, v in overrides.items() if v is not None})
-    if args.jobs < 1 or search.settings["samples"] < 1:
+    settings = search.settings
+    if args.jobs < 1 or settings["samples"] < 1:
         print("error: --jobs and samples must be at least 1", file=sys.stderr)
+        return 2
+    if not 0 < settings["eval_interval"] <= settings["grace_period"] <= settings["total_steps"]:
+        print(
+            "error: need 0 < eval_interval <= grace_period <= total_steps, got "
+            f"{settings['eval_interval']}, {settings['grace_period']}, {settings['total_steps']}",
+            file=sys.stderr,
+        )
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows, best = run_search(search, out, args.jobs, args.address)
+    try:
+        rows, best = run_search(search, out, args.jobs, args.address)
+    except SearchError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     fields = list(dict.fromkeys(k for row in rows for k in row))
     with open(out / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fields)
