@@ -28,15 +28,26 @@ LEARNING_STARTS = 2_000
 WARM = 300  # updates before the timed steps: the compiled graphs are built by then
 
 
-def agent_config(recipe: str, learning_starts: int = LEARNING_STARTS) -> TD3Config:
+def agent_config(
+    recipe: str, learning_starts: int = LEARNING_STARTS, layer_norm: bool | None = None
+) -> TD3Config:
+    """The recipe's TD3 settings; `layer_norm` other than None overrides the recipe's."""
     settings = RECIPES[recipe]
     return TD3Config(
-        hidden=settings.hidden, batch_size=settings.batch_size, learning_starts=learning_starts
+        hidden=settings.hidden,
+        batch_size=settings.batch_size,
+        learning_starts=learning_starts,
+        layer_norm=settings.layer_norm if layer_norm is None else layer_norm,
     )
 
 
 def steps_per_s(
-    recipe: str, precision: str, in_worker: bool, steps: int, compiled: bool = False
+    recipe: str,
+    precision: str,
+    in_worker: bool,
+    steps: int,
+    compiled: bool = False,
+    layer_norm: bool | None = None,
 ) -> float:
     """Env steps/s of one run while it learns: its updates (one per env step) past the first
     WARM, timed as they finish (the bench wraps TD3.update to take the time)."""
@@ -60,7 +71,8 @@ def steps_per_s(
         )
         TD3.update = timed_update
         try:
-            train_td3(EnvSpec(), cfg, agent_config(recipe), log=lambda _: None)
+            agent_cfg = agent_config(recipe, layer_norm=layer_norm)
+            train_td3(EnvSpec(), cfg, agent_cfg, log=lambda _: None)
         finally:
             TD3.update = update
     timed = stamps[WARM:]
@@ -101,24 +113,31 @@ def main() -> None:
     print(f"CPU: {cpu_name()} (native bf16: {native_bf16()}); one torch thread")
     rows = []
     for recipe in args.recipes:
-        for precision in args.precisions:
+        # a recipe with layer-normalised critics is timed without them too (fp32): their cost
+        variants = [(None, precision) for precision in args.precisions]
+        if RECIPES[recipe].layer_norm and "fp32" in args.precisions:
+            variants.insert(0, (False, "fp32"))
+        for layer_norm, precision in variants:
+            name = recipe if layer_norm is None else f"{recipe}-noLN"
             # emulated bf16 is an order of magnitude slower: a tenth of the steps says as much
             steps = args.steps if precision == "fp32" or native_bf16() else args.steps // 10
             for compiled in compiles:
                 for in_worker in (False, True):
-                    rate = steps_per_s(recipe, precision, in_worker, steps, compiled)
+                    rate = steps_per_s(recipe, precision, in_worker, steps, compiled, layer_norm)
                     updates = "compiled" if compiled else "eager"
-                    rows.append((recipe, precision, updates, "worker" if in_worker else "inline"))
+                    rows.append((name, precision, updates, "worker" if in_worker else "inline"))
                     rows[-1] += (rate,)
                     print(f"  {rows[-1][:4]}: {rate:.1f} steps/s", flush=True)
     baseline = rows[0][4]
     print(
-        f"\n{'recipe':<8} {'precision':<9} {'updates':<9} {'collection':<10} {'steps/s':>8}", end=""
+        f"\n{'recipe':<10} {'precision':<9} {'updates':<9} {'collection':<10} {'steps/s':>8}",
+        end="",
     )
     print(f" {'ratio':>6}")
     for recipe, precision, updates, collection, rate in rows:
-        print(f"{recipe:<8} {precision:<9} {updates:<9} {collection:<10} {rate:>8.1f}", end="")
+        print(f"{recipe:<10} {precision:<9} {updates:<9} {collection:<10} {rate:>8.1f}", end="")
         print(f" {rate / baseline:>5.2f}x")
+    print("(RECIPE-noLN: the recipe without its layer-normalised critics)")
     if True in compiles:
         for recipe in args.recipes:
             print(f"compiling ({recipe}, fp32): {compile_seconds(recipe):.1f} s")

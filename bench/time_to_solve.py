@@ -107,7 +107,9 @@ def train_seed(seed: int, recipe_name: str, max_steps: int, out: Path, compile: 
         target_return=300.0,
         compile=compile,
     )
-    agent_cfg = TD3Config(hidden=recipe.hidden, batch_size=recipe.batch_size)
+    agent_cfg = TD3Config(
+        hidden=recipe.hidden, batch_size=recipe.batch_size, layer_norm=recipe.layer_norm
+    )
     start = time.perf_counter()
     train_td3(EnvSpec(), cfg, agent_cfg, log=lambda line: print(f"  seed {seed}: {line}"))
     result = {"seed": seed, "total_wall_s": round(time.perf_counter() - start, 1)}
@@ -166,8 +168,8 @@ def main() -> int:
     classic = steps_per_s("classic", "fp32", in_worker=False, steps=args.speed_steps)
     classic_s = CLASSIC_STEPS_TO_SOLVE / classic
     print(f"classic recipe: {classic:.1f} env steps/s -> {classic_s / 60:.1f} min to solve")
-    # the fast recipe as session 4 timed it: worker collection, eager updates
-    fast = steps_per_s("fast", "fp32", in_worker=True, steps=args.speed_steps)
+    # the fast recipe as session 4 timed it: worker collection, eager updates, plain critics
+    fast = steps_per_s("fast", "fp32", in_worker=True, steps=args.speed_steps, layer_norm=False)
     baseline_s = FAST_EAGER_STEPS_TO_SOLVE / fast
     print(f"fast recipe, eager: {fast:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
     peers = {}

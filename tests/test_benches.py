@@ -23,7 +23,7 @@ SMOKE = {
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
     "recipe_speed.py": (
         ["--steps", "200", "--recipes", "fast", "--precisions", "fp32"],
-        "compiling (fast, fp32)",
+        "fast-noLN",
     ),
     "recorder.py": (["--seconds", "1", "--rounds", "1"], "messages in the bags"),
     "td3_speed.py": (["--steps", "20", "--warmup", "10"], "walker_ros TD3"),

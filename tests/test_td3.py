@@ -3,14 +3,17 @@ device and compile choices, and checkpoints that resume across the change."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from torch import nn
 from torch.nn import functional as F
 
+from walker_ros.errors import ModelError
 from walker_ros.learning import hardware
 from walker_ros.learning.hardware import choose_compile, choose_device
 from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, TwinCritic
@@ -39,16 +42,34 @@ def params(agent: TD3) -> list[torch.Tensor]:
     return [p.detach().clone() for net in nets for p in net.parameters()]
 
 
-def test_the_twin_critic_computes_what_two_separate_critics_do():
-    twin = TwinCritic(24, 4, (32, 16))
+@pytest.mark.parametrize("layer_norm", [False, True], ids=["plain", "layer_norm"])
+def test_the_twin_critic_computes_what_two_separate_critics_do(layer_norm):
+    twin = TwinCritic(24, 4, (32, 16), layer_norm)
     obs, act = torch.randn(50, 24), torch.rand(50, 4) * 2 - 1
     both = twin(obs, act)
+
+    def hidden(x, state, layer):
+        h = F.linear(x, state[f"{layer}.weight"], state[f"{layer}.bias"])
+        if layer_norm:
+            h = nn.LayerNorm(h.shape[-1], elementwise_affine=False)(h)
+        return F.relu(h)
+
     for i, state in enumerate(twin.pair_state()):
-        h = torch.cat([obs, act], dim=1)
-        h = F.relu(F.linear(h, state["fc1.weight"], state["fc1.bias"]))
-        h = F.relu(F.linear(h, state["fc2.weight"], state["fc2.bias"]))
+        h = hidden(hidden(torch.cat([obs, act], dim=1), state, "fc1"), state, "fc2")
         torch.testing.assert_close(both[i], F.linear(h, state["out.weight"], state["out.bias"]))
     torch.testing.assert_close(twin.q1(obs, act), both[0])
+    assert len(list(twin.parameters())) == 6  # a layer norm without learned scale or shift
+
+
+def test_a_checkpoint_resumes_only_with_the_layer_norm_it_learned_with():
+    plain = filled()
+    plain.update()
+    state = plain.training_state()
+    with pytest.raises(ModelError, match="resume with layer_norm:=false"):
+        TD3(24, 4, dataclasses.replace(plain.config, layer_norm=True)).load_training_state(state)
+    config = json.loads(state["config"])
+    del config["layer_norm"]  # as files from before the setting: plain critics
+    TD3(24, 4, plain.config).load_training_state(state | {"config": json.dumps(config)})
 
 
 def test_a_checkpoint_from_before_the_twin_critic_resumes_where_it_stopped():
@@ -136,7 +157,11 @@ def test_one_step_targets_are_the_n_step_targets_of_n_1():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("config", [{}, {"critic_warmup": 3}], ids=["plain", "critic_warmup"])
+@pytest.mark.parametrize(
+    "config",
+    [{}, {"critic_warmup": 3}, {"layer_norm": True}],
+    ids=["plain", "critic_warmup", "layer_norm"],
+)
 def test_the_compiled_update_does_what_the_eager_one_does(config):
     eager, compiled = filled(**config), filled(**config)
     compiled.compile()

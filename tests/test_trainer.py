@@ -68,6 +68,12 @@ def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
     assert int(state["episode"]) >= len(first)
     assert [r["step"] for r in rows(out / "evals.csv")] == ["150", "300", "450"]
 
+    # critics that learned with a layer norm resume with it or not at all, and nothing is lost
+    other = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, layer_norm=False))
+    with pytest.raises(StartupError, match=r"checkpoint\.pt: .* resume with layer_norm:=true"):
+        other.train(lambda: False)
+    assert int(load_tensors(out / "checkpoint.pt")["step"]) == 450
+
 
 def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path):
     out = tmp_path / "run"
@@ -197,9 +203,10 @@ def test_bad_parameters_are_startup_errors(ros):
 
 
 def test_the_recipe_gives_the_defaults_and_parameters_override_them(ros):
-    assert ros.add(TrainerNode).hidden == [128, 128]  # the fast recipe
+    fast = ros.add(TrainerNode)  # the default recipe
+    assert (fast.hidden, fast.layer_norm) == ([128, 128], True)
     classic = ros.add(TrainerNode, parameter_overrides=params(recipe="classic"))
-    assert (classic.hidden, classic.batch_size) == ([400, 300], 100)
+    assert (classic.hidden, classic.batch_size, classic.layer_norm) == ([400, 300], 100, False)
     mine = ros.add(TrainerNode, parameter_overrides=params(recipe="classic", hidden=[64, 32]))
     assert mine.hidden == [64, 32]
     for bad in (dict(recipe="sac"), dict(precision="fp16"), dict(hidden=[64])):

@@ -15,19 +15,24 @@ class Recipe:
     batch_size: int
     fall_reward: float
     """Training-only reward for a fall instead of the env's -100 (-100: the env's own)."""
+    layer_norm: bool
+    """Layer-normalised critic hidden layers (TD3Config.layer_norm)."""
 
 
 RECIPES = {
     "fast": Recipe(
-        "the default: classic with 128-128 nets (about 3x cheaper updates)",
+        "the default: 128-128 nets (about 3x cheaper updates than classic) and "
+        "layer-normalised critics (fewer steps to solved)",
         hidden=(128, 128),
         batch_size=100,
         fall_reward=-10.0,
+        layer_norm=True,
     ),
     "classic": Recipe(
         "td3.pt's recipe: 400-300 nets and batch 100 (the TD3 authors' values)",
         hidden=(400, 300),
         batch_size=100,
         fall_reward=-10.0,
+        layer_norm=False,
     ),
 }

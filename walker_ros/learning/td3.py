@@ -60,6 +60,9 @@ class TD3Config:
     squared distance of its actions from the starting actor's (TD3+BC's term, alpha = 1 /
     anchor, with the starting actor in place of a dataset's actions): it improves near where
     it began. 0: plain TD3."""
+    layer_norm: bool = False
+    """Normalise each critic hidden layer over its units (a layer norm without learned scale
+    or shift) before its ReLU: steadier critics, fewer steps to solved (docs/training.md)."""
     n_step: int = 1
     """Rewards summed into each critic target: the target of step t bootstraps from the
     state n steps later, or fewer where the episode ends or the buffer's next row is not the
@@ -111,10 +114,14 @@ class TwinCritic(nn.Module):
     """The twin critics Q1 and Q2 as one module: each layer holds both critics' weights
     stacked ([2, out, in]), so one batched matmul (baddbmm) runs a layer of both. Eager torch
     on a CPU spends much of a small update on per-op overhead; this halves the critic ops.
-    Parameters in Critic's order (fc1 weight, fc1 bias, ..., out bias), each a stack of two."""
+    Parameters in Critic's order (fc1 weight, fc1 bias, ..., out bias), each a stack of two;
+    `layer_norm` adds none (TD3Config.layer_norm)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int]):
+    def __init__(
+        self, obs_dim: int, act_dim: int, hidden: tuple[int, int], layer_norm: bool = False
+    ):
         super().__init__()
+        self.layer_norm = layer_norm
         pair = [Critic(obs_dim, act_dim, hidden) for _ in range(2)]  # nn.Linear's own init
         self.load_pair_state(*(critic.state_dict() for critic in pair))
 
@@ -137,18 +144,23 @@ class TwinCritic(nn.Module):
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """Both critics' Q values, [2, batch, 1]."""
         x = torch.cat([obs, act], dim=1).expand(2, -1, -1)
-        h = F.relu(torch.baddbmm(self.fc1_bias[:, None], x, self.fc1_weight.mT))
-        h = F.relu(torch.baddbmm(self.fc2_bias[:, None], h, self.fc2_weight.mT))
+        h = self._activation(torch.baddbmm(self.fc1_bias[:, None], x, self.fc1_weight.mT))
+        h = self._activation(torch.baddbmm(self.fc2_bias[:, None], h, self.fc2_weight.mT))
         with torch.autocast(x.device.type, enabled=False):
             return torch.baddbmm(self.out_bias[:, None], h.float(), self.out_weight.mT)
 
     def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """Q1 alone (the actor's loss), [batch, 1]."""
         x = torch.cat([obs, act], dim=1)
-        h = F.relu(F.linear(x, self.fc1_weight[0], self.fc1_bias[0]))
-        h = F.relu(F.linear(h, self.fc2_weight[0], self.fc2_bias[0]))
+        h = self._activation(F.linear(x, self.fc1_weight[0], self.fc1_bias[0]))
+        h = self._activation(F.linear(h, self.fc2_weight[0], self.fc2_bias[0]))
         with torch.autocast(x.device.type, enabled=False):
             return F.linear(h.float(), self.out_weight[0], self.out_bias[0])
+
+    def _activation(self, h: torch.Tensor) -> torch.Tensor:
+        if self.layer_norm:
+            h = F.layer_norm(h, h.shape[-1:])
+        return F.relu(h)
 
 
 class ReplayBuffer:
@@ -268,7 +280,7 @@ class TD3:
         torch.manual_seed(seed)
         self.generator = torch.Generator().manual_seed(seed)
         self.actor = Actor(obs_dim, act_dim, cfg.hidden).to(self.device)
-        self.critic = TwinCritic(obs_dim, act_dim, cfg.hidden).to(self.device)
+        self.critic = TwinCritic(obs_dim, act_dim, cfg.hidden, cfg.layer_norm).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         fused = self.device.type in ("cpu", "cuda")
@@ -313,7 +325,7 @@ class TD3:
         and the actor step with the Polyak averaging, each its forward pass, gradients
         (torch.func) and torch's Adam (functional form, on the optimisers' own state). The
         same arithmetic as the eager update, without its per-op overhead; compiling takes
-        seconds, on the first update."""
+        seconds (tens with a cold cache), on the first update."""
         for optimizer in (self.actor_optimizer, self.critic_optimizer):
             _init_adam_state(optimizer)
         # Compiled code is cached per function and guarded on the learner it was traced
@@ -321,8 +333,13 @@ class TD3:
         # One learner in a process is compiled at a time; another compiled earlier would
         # recompile if used again.
         torch.compiler.reset()
-        self._critic_step = torch.compile(self._compiled_critic_step, fullgraph=True)
-        self._actor_step = torch.compile(self._compiled_actor_step, fullgraph=True)
+        # On the CPU the graph's kernels are called from generated C++, not Python: 0.92x
+        # an update of the fast nets (docs/training.md), for a longer first compile.
+        options = {"cpp_wrapper": self.device.type == "cpu"}
+        self._critic_step = torch.compile(
+            self._compiled_critic_step, fullgraph=True, options=options
+        )
+        self._actor_step = torch.compile(self._compiled_actor_step, fullgraph=True, options=options)
 
     def eager(self) -> None:
         """Undo compile(): updates run eagerly again."""
@@ -453,6 +470,14 @@ class TD3:
         return state
 
     def load_training_state(self, state: dict) -> None:
+        """Resume from training_state(); ModelError when its critics differ in layer_norm."""
+        saved = json.loads(state["config"]).get("layer_norm", False)  # older files: none
+        if saved != self.config.layer_norm:
+            saved, mine = str(saved).lower(), str(self.config.layer_norm).lower()
+            raise ModelError(
+                f"its critics learned with layer_norm {saved}, this run's with {mine}: "
+                f"resume with layer_norm:={saved}"
+            )
         self.actor.load_state_dict(state["actor"])
         self.actor_target.load_state_dict(state["actor_target"])
         self.critic.load_pair_state(state["critic1"], state["critic2"])

@@ -283,7 +283,10 @@ class _TD3Run:
         cfg, agent = self.cfg, self.agent
         if self.checkpoint.exists():
             state = load_tensors(self.checkpoint)
-            agent.load_training_state(state["agent"])
+            try:
+                agent.load_training_state(state["agent"])
+            except ModelError as err:
+                raise ModelError(f"{self.checkpoint}: {err}") from None
             step, episode = int(state["step"]), int(state["episode"])
             done = int(state.get("updates_done", max(0, step - agent.config.learning_starts)))
             self.log(f"resumed from {self.checkpoint} at step {step}, episode {episode}")

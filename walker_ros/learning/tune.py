@@ -31,6 +31,7 @@ AGENT_PARAMETERS = (
     "learning_starts",
     "critic_warmup",
     "hidden",
+    "layer_norm",
     "n_step",
 )
 RUN_PARAMETERS = ("fall_reward", "command_history", "seed")
@@ -107,7 +108,11 @@ def param_space(space: dict) -> dict:
 def trial_configs(settings: dict, params: dict, out_dir: str) -> tuple:
     """(EnvSpec, TrainConfig, TD3Config) of one trial: the recipe, then `params`."""
     recipe = RECIPES[settings["recipe"]]
-    agent = {"hidden": recipe.hidden, "batch_size": recipe.batch_size}
+    agent = {
+        "hidden": recipe.hidden,
+        "batch_size": recipe.batch_size,
+        "layer_norm": recipe.layer_norm,
+    }
     agent |= {k: v for k, v in params.items() if k in AGENT_PARAMETERS}
     agent["hidden"] = tuple(agent["hidden"])
     cfg = TrainConfig(

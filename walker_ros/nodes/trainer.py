@@ -113,6 +113,11 @@ class TrainerNode(Node):
         self.hidden = declare_(
             "hidden", list(recipe.hidden), "td3: the two hidden layer widths of every net"
         )
+        self.layer_norm = declare_(
+            "layer_norm",
+            recipe.layer_norm,
+            "td3: layer-normalised critic hidden layers (no learned scale or shift)",
+        )
         if len(self.hidden) != 2 or min(self.hidden) < 1:
             raise StartupError(f"hidden must be two positive widths, got {self.hidden}")
         self.precision = declare_(
@@ -256,6 +261,7 @@ class TrainerNode(Node):
             learning_starts=self.learning_starts,
             actor_lr=self.actor_lr,
             hidden=tuple(self.hidden),
+            layer_norm=self.layer_norm,
             critic_warmup=self.critic_warmup,
             n_step=self.n_step,
             anchor=self.anchor,
