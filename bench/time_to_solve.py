@@ -6,7 +6,9 @@ For each seed it reports the wall time and env steps of the snapshot that passed
 (the check runs beside the training, in the evaluator process) and their ratio to two
 baselines, each its env steps/s measured here (bench/recipe_speed.py's measurement) times the
 steps it needed: the classic recipe (td3.pt's, 340,000 steps) and the fast recipe with eager
-updates (session 4's default: 170,000 steps, the median of its three seeds). The peers,
+updates and plain critics (session 4's default: 170,000 steps, the median of its three
+seeds). A shared machine's speed drifts over minutes, so each seed's ratio to the fast recipe
+is to that baseline's speed measured just before and after the seed, where it ran. The peers,
 estimated the same way: Stable-Baselines3's TD3 and SBX's (JAX) TD3 with the RL Zoo settings
 times the Zoo's ~743k steps to a rolling 300, and SBX's SAC with the Zoo settings times the
 Zoo's 500k-step run (297.7 at its end: a lower bound). Draws return against wall time.
@@ -93,8 +95,19 @@ def sbx_steps_per_s(algorithm: str, steps: int, warmup: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def train_seed(seed: int, recipe_name: str, max_steps: int, out: Path, compile: bool) -> dict:
+def fast_eager_steps_per_s(steps: int) -> float:
+    """The baseline's speed: the fast recipe as session 4 timed it (worker collection, eager
+    updates, plain critics)."""
+    return steps_per_s("fast", "fp32", in_worker=True, steps=steps, layer_norm=False)
+
+
+def train_seed(
+    seed: int, recipe_name: str, max_steps: int, out: Path, compile: bool, speed_steps: int
+) -> dict:
+    """One seed trained to solved, with the baseline's speed measured before and after it
+    where it ran: a shared machine's speed drifts over minutes."""
     recipe = RECIPES[recipe_name]
+    before = fast_eager_steps_per_s(speed_steps)
     folder = out / f"seed{seed}"
     cfg = TrainConfig(
         total_steps=max_steps,
@@ -114,6 +127,10 @@ def train_seed(seed: int, recipe_name: str, max_steps: int, out: Path, compile: 
     train_td3(EnvSpec(), cfg, agent_cfg, log=lambda line: print(f"  seed {seed}: {line}"))
     result = {"seed": seed, "total_wall_s": round(time.perf_counter() - start, 1)}
     result["node"] = fanout.this_node()
+    result["fast_eager_steps_per_s"] = [before, fast_eager_steps_per_s(speed_steps)]
+    result["fast_eager_solve_s"] = FAST_EAGER_STEPS_TO_SOLVE / np.mean(
+        result["fast_eager_steps_per_s"]
+    )
     solved = folder / "solved.json"
     result |= json.loads(solved.read_text()) if solved.exists() else {"step": None}
     result["evals"] = read_evals(folder)
@@ -168,8 +185,7 @@ def main() -> int:
     classic = steps_per_s("classic", "fp32", in_worker=False, steps=args.speed_steps)
     classic_s = CLASSIC_STEPS_TO_SOLVE / classic
     print(f"classic recipe: {classic:.1f} env steps/s -> {classic_s / 60:.1f} min to solve")
-    # the fast recipe as session 4 timed it: worker collection, eager updates, plain critics
-    fast = steps_per_s("fast", "fp32", in_worker=True, steps=args.speed_steps, layer_norm=False)
+    fast = fast_eager_steps_per_s(args.speed_steps)
     baseline_s = FAST_EAGER_STEPS_TO_SOLVE / fast
     print(f"fast recipe, eager: {fast:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
     peers = {}
@@ -184,7 +200,10 @@ def main() -> int:
     updates = "eager" if args.eager else "compiled"
     print(f"seeds {args.seeds}: the {args.recipe} recipe, {updates} updates", flush=True)
     out = args.out.resolve()
-    pieces = [(seed, args.recipe, args.max_steps, out, not args.eager) for seed in args.seeds]
+    pieces = [
+        (seed, args.recipe, args.max_steps, out, not args.eager, args.speed_steps)
+        for seed in args.seeds
+    ]
     try:
         with fanout.Fanout(args.jobs, args.address, cpus_per_piece=2) as fan:
             results = fan.map(train_seed, pieces, names=[f"seed {s}" for s in args.seeds])
@@ -192,19 +211,20 @@ def main() -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
-    print(f"\n{'seed':>4} {'steps':>8} {'wall min':>9} {'check min':>9} {'to fast':>8}", end="")
-    print(f" {'to classic':>10} {'check':>7}  node")
+    print(f"\n{'seed':>4} {'steps':>8} {'wall min':>9} {'check min':>9} {'fast min':>9}", end="")
+    print(f" {'to fast':>8} {'to classic':>10} {'check':>7}  node")
     ratios = []
     for r in results:
         if r["step"] is None:
             print(f"{r['seed']:>4} {'not solved in ' + str(args.max_steps):>34}")
             continue
-        ratios.append(r["wall_s"] / baseline_s)
+        ratios.append(r["wall_s"] / r["fast_eager_solve_s"])  # the baseline beside the seed
         print(
             f"{r['seed']:>4} {r['step']:>8} {r['wall_s'] / 60:>9.1f} "
-            f"{r['checked_wall_s'] / 60:>9.1f} {ratios[-1]:>7.2f}x "
-            f"{r['wall_s'] / classic_s:>9.2f}x {r['mean']:>7.1f}  {r['node']}"
+            f"{r['checked_wall_s'] / 60:>9.1f} {r['fast_eager_solve_s'] / 60:>9.1f} "
+            f"{ratios[-1]:>7.2f}x {r['wall_s'] / classic_s:>9.2f}x {r['mean']:>7.1f}  {r['node']}"
         )
+    print("(fast min: the fast recipe's eager time, its speed measured before and after the seed)")
     # a seed that did not solve counts as slower than any that did
     median = float(np.median(ratios + [np.inf] * (len(results) - len(ratios))))
     print(
