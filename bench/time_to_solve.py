@@ -27,8 +27,10 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import multiprocessing
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +101,18 @@ def fast_eager_steps_per_s(steps: int) -> float:
     """The baseline's speed: the fast recipe as session 4 timed it (worker collection, eager
     updates, plain critics)."""
     return steps_per_s("fast", "fp32", in_worker=True, steps=steps, layer_norm=False)
+
+
+def one_thread() -> None:
+    torch.set_num_threads(1)
+    torch.set_flush_denormal(True)
+
+
+def in_own_process(fn, *args):
+    """fn(*args) in a new process with one torch thread, as this one has."""
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=spawn, initializer=one_thread) as pool:
+        return pool.submit(fn, *args).result()
 
 
 def train_seed(
@@ -176,8 +190,7 @@ def main() -> int:
     parser.add_argument("--speed-steps", type=int, default=3_000, help="timed baseline steps")
     fanout.add_arguments(parser, "seeds (two CPUs each)", jobs=1)
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    torch.set_flush_denormal(True)
+    one_thread()
     precision = choose_precision("auto")
     print(f"CPU: {cpu_name()}; precision {precision} ({precision_reason(precision)})")
 
@@ -190,10 +203,14 @@ def main() -> int:
     print(f"fast recipe, eager: {fast:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
     peers = {}
     if args.peer_steps:
+        # each in a process of its own: JAX's runtime, once started, slowed this process's
+        # torch (the eager baseline made 0.77x its steps/s after SBX had run beside it)
         zoo = TD3Config(learning_starts=500)
-        peers["SB3 TD3"] = (stable_baselines3(args.peer_steps, 500, zoo), ZOO_STEPS_TO_300)
-        peers["SBX TD3"] = (sbx_steps_per_s("TD3", args.peer_steps, 500), ZOO_STEPS_TO_300)
-        peers["SBX SAC"] = (sbx_steps_per_s("SAC", args.peer_steps, 500), ZOO_SAC_STEPS)
+        sb3 = in_own_process(stable_baselines3, args.peer_steps, 500, zoo)
+        peers["SB3 TD3"] = (sb3, ZOO_STEPS_TO_300)
+        for algorithm, steps in (("TD3", ZOO_STEPS_TO_300), ("SAC", ZOO_SAC_STEPS)):
+            rate = in_own_process(sbx_steps_per_s, algorithm, args.peer_steps, 500)
+            peers[f"SBX {algorithm}"] = (rate, steps)
         for name, (rate, steps) in peers.items():
             print(f"{name} (Zoo): {rate:.1f} env steps/s -> {steps / rate / 60:.1f} min")
 
