@@ -62,7 +62,7 @@ class TD3Config:
     it began. 0: plain TD3."""
     layer_norm: bool = False
     """Normalise each critic hidden layer over its units (a layer norm without learned scale
-    or shift) before its ReLU: steadier critics, fewer steps to solved (docs/training.md)."""
+    or shift) before its ReLU: fewer steps to solved here (docs/models.md, the fast recipe)."""
     n_step: int = 1
     """Rewards summed into each critic target: the target of step t bootstraps from the
     state n steps later, or fewer where the episode ends or the buffer's next row is not the
