@@ -24,6 +24,7 @@ space:
   actor_lr: {loguniform: [0.0003, 0.003]}
   batch_size: {choice: [16, 32]}
   hidden: [16, 16]
+  layer_norm: false  # the trials as ASHA was first seen to stop them (below)
   learning_starts: 100
 """
 
@@ -98,6 +99,7 @@ def test_four_tiny_trials_under_asha_give_a_table_and_the_trainers_params(
     try:
         node = TrainerNode(context=context)
         assert node.actor_lr == params["actor_lr"] and node.hidden == [16, 16]
+        assert node.layer_norm is False
         assert node.batch_size == int(best["param.batch_size"])
         assert node.output == str(out.resolve() / "best_run")
         node.destroy_node()
