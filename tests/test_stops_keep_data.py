@@ -122,11 +122,13 @@ def seconds_to_exit(process: Process) -> float:
 
 @pytest.mark.parametrize("signalled", [True, False], ids=["signalled", "alone"])
 def test_a_trainer_whose_sims_stopped_first_exits_with_its_checkpoint(trainer_on_a_sim, signalled):
-    """As a launch's Ctrl-C ends the sims first (signalled), or a sim that dies mid-run."""
+    """As a launch's Ctrl-C signals every node and the sims end first (signalled), or a sim
+    that dies mid-run. The trainer is signalled first: had it seen its sim leave before the
+    signal came, exit code 1 would be right."""
     sim, trainer, out = trainer_on_a_sim
-    assert sim.stop(signal.SIGINT) == 0
     if signalled:
         trainer.proc.send_signal(signal.SIGINT)
+    assert sim.stop(signal.SIGINT) == 0
     seconds = seconds_to_exit(trainer)
     output = trainer.output()
     assert seconds < SIM_LEFT_DEADLINE, output

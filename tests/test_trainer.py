@@ -18,7 +18,8 @@ from walker_ros.learning.td3 import TD3, ReplayBuffer, load_tensors
 from walker_ros.learning.training import train_tabular
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
-from walker_ros.nodes.trainer import TrainerNode
+from walker_ros.nodes.trainer import TrainerNode, train_until_done
+from walker_ros.robot.walker_env import EnvUnavailable
 
 
 def params(**values):
@@ -100,6 +101,17 @@ def test_stop_request_checkpoints_and_returns(ros, tmp_path):
     trainer.train(lambda: calls.append(1) or len(calls) > 50)
     assert (out / "checkpoint.pt").exists()
     assert not (out / "final.pt").exists()
+
+
+@pytest.mark.parametrize("asked, code", [(False, 1), (True, 0)], ids=["sim-died", "stopping"])
+def test_a_lost_sim_is_exit_1_unless_a_stop_was_asked(ros, tmp_path, monkeypatch, asked, code):
+    trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(tmp_path / "run"))
+
+    def sim_leaves(stopped):
+        raise EnvUnavailable("the sim left")
+
+    monkeypatch.setattr(trainer, "train", sim_leaves)
+    assert train_until_done(trainer, lambda: asked) == code
 
 
 def test_ros_source_drives_several_sims_like_a_vector_env(ros, tmp_path):

@@ -297,12 +297,16 @@ class TrainerNode(Node):
 
 
 def train_until_done(node: TrainerNode, stopped: Callable[[], bool]) -> int:
-    """The trainer's job: exit code 1 when a sim was lost mid-run (after its checkpoint)."""
+    """The trainer's job: exit code 1 when a sim was lost mid-run (after its checkpoint),
+    unless a stop was asked too (a launch's Ctrl-C signals every node: its sims may go first)."""
     try:
         node.train(stopped)
     except Stopped:  # while the sims were being set up: nothing learned, nothing to save
         pass
     except EnvUnavailable as err:
+        if stopped():
+            node.get_logger().info(f"{err} as the trainer stopped: the same output resumes it")
+            return 0
         node.get_logger().error(f"{err}: the run ended early; the same output resumes it")
         return 1
     return 0
