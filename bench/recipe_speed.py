@@ -32,13 +32,10 @@ def agent_config(
     recipe: str, learning_starts: int = LEARNING_STARTS, layer_norm: bool | None = None
 ) -> TD3Config:
     """The recipe's TD3 settings; `layer_norm` other than None overrides the recipe's."""
-    settings = RECIPES[recipe]
-    return TD3Config(
-        hidden=settings.hidden,
-        batch_size=settings.batch_size,
-        learning_starts=learning_starts,
-        layer_norm=settings.layer_norm if layer_norm is None else layer_norm,
-    )
+    settings = RECIPES[recipe].td3_settings()
+    if layer_norm is not None:
+        settings["layer_norm"] = layer_norm
+    return TD3Config(**settings, learning_starts=learning_starts)
 
 
 def steps_per_s(

@@ -134,9 +134,7 @@ def train_seed(
         target_return=300.0,
         compile=compile,
     )
-    agent_cfg = TD3Config(
-        hidden=recipe.hidden, batch_size=recipe.batch_size, layer_norm=recipe.layer_norm
-    )
+    agent_cfg = TD3Config(**recipe.td3_settings())
     start = time.perf_counter()
     train_td3(EnvSpec(), cfg, agent_cfg, log=lambda line: print(f"  seed {seed}: {line}"))
     result = {"seed": seed, "total_wall_s": round(time.perf_counter() - start, 1)}
@@ -203,8 +201,8 @@ def main() -> int:
     print(f"fast recipe, eager: {fast:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
     peers = {}
     if args.peer_steps:
-        # each in a process of its own: JAX's runtime, once started, slowed this process's
-        # torch (the eager baseline made 0.77x its steps/s after SBX had run beside it)
+        # each in a process of its own, so that no library's runtime (JAX's threads, SB3's
+        # torch settings) stays in the process that times the baseline and the seeds
         zoo = TD3Config(learning_starts=500)
         sb3 = in_own_process(stable_baselines3, args.peer_steps, 500, zoo)
         peers["SB3 TD3"] = (sb3, ZOO_STEPS_TO_300)

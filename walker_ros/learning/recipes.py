@@ -18,6 +18,10 @@ class Recipe:
     layer_norm: bool
     """Layer-normalised critic hidden layers (TD3Config.layer_norm)."""
 
+    def td3_settings(self) -> dict:
+        """The recipe's TD3Config fields, as keyword arguments."""
+        return {"hidden": self.hidden, "batch_size": self.batch_size, "layer_norm": self.layer_norm}
+
 
 RECIPES = {
     "fast": Recipe(

@@ -108,12 +108,7 @@ def param_space(space: dict) -> dict:
 def trial_configs(settings: dict, params: dict, out_dir: str) -> tuple:
     """(EnvSpec, TrainConfig, TD3Config) of one trial: the recipe, then `params`."""
     recipe = RECIPES[settings["recipe"]]
-    agent = {
-        "hidden": recipe.hidden,
-        "batch_size": recipe.batch_size,
-        "layer_norm": recipe.layer_norm,
-    }
-    agent |= {k: v for k, v in params.items() if k in AGENT_PARAMETERS}
+    agent = recipe.td3_settings() | {k: v for k, v in params.items() if k in AGENT_PARAMETERS}
     agent["hidden"] = tuple(agent["hidden"])
     cfg = TrainConfig(
         total_steps=settings["total_steps"],
