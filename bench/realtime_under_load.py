@@ -81,7 +81,7 @@ def held_share(runs: Counter, steps: int) -> str:
     held = sum(length * count for length, count in runs.items())
     return (
         f"no new command for {held / max(steps, 1):.1%} of steps, at most {max(runs, default=0)} "
-        f"in a row; runs (length:count) {contract.format_runs(dict(runs))}"
+        f"in a row; runs (length:count) {contract.format_counts(dict(runs))}"
     )
 
 

@@ -90,8 +90,11 @@ def test_episode_message_round_trip():
         17,
         5,
         {1: 9, 2: 2, 5: 1, 10: 1},
+        "hardcore",
+        {"stump": 3, "pit": 2, "stairs": 1},
     )
     msg = contract.episode_message(perturbed, contract.stamp(3))
     assert contract.episode_summary(msg) == perturbed
     values = {kv.key: kv.value for kv in msg.status[0].values}
     assert values["late_runs"] == "1:9 2:2 5:1 10:1"  # lengths ascending, as documented
+    assert values["terrain"] == "hardcore" and values["obstacles"] == "pit:2 stairs:1 stump:3"

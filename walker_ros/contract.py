@@ -342,17 +342,19 @@ class EpisodeSummary:
     late_steps: int = 0
     longest_late: int = 0
     late_runs: dict[int, int] = field(default_factory=dict)  # run length -> how many runs
+    terrain: str = ""  # "normal" or "hardcore" ("": not known, a bag from before it was sent)
+    obstacles: dict[str, int] = field(default_factory=dict)  # hardcore: "stump" -> how many
 
 
-def format_runs(runs: dict[int, int]) -> str:
-    """`late_runs` as the message carries it: "1:40 2:7", lengths ascending ("" for none)."""
-    return " ".join(f"{length}:{count}" for length, count in sorted(runs.items()))
+def format_counts(counts: dict) -> str:
+    """Counts as the message carries them: "1:40 2:7", keys ascending ("" for none)."""
+    return " ".join(f"{key}:{count}" for key, count in sorted(counts.items()))
 
 
-def parse_runs(text: str) -> dict[int, int]:
-    """The inverse of `format_runs`."""
+def parse_counts(text: str, key: type = int) -> dict:
+    """The inverse of `format_counts`."""
     pairs = (item.split(":") for item in text.split())
-    return {int(length): int(count) for length, count in pairs}
+    return {key(name): int(count) for name, count in pairs}
 
 
 def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
@@ -367,7 +369,9 @@ def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
         KeyValue(key="outcome", value=summary.outcome),
         KeyValue(key="late_steps", value=str(summary.late_steps)),
         KeyValue(key="longest_late", value=str(summary.longest_late)),
-        KeyValue(key="late_runs", value=format_runs(summary.late_runs)),
+        KeyValue(key="late_runs", value=format_counts(summary.late_runs)),
+        KeyValue(key="terrain", value=summary.terrain),
+        KeyValue(key="obstacles", value=format_counts(summary.obstacles)),
     ]
     status.values += [
         KeyValue(key=CONDITION_KEY + name, value=repr(value))
@@ -394,5 +398,7 @@ def episode_summary(msg: DiagnosticArray) -> EpisodeSummary:
         },
         late_steps=int(values.get("late_steps", 0)),  # bags from before they existed: 0
         longest_late=int(values.get("longest_late", 0)),
-        late_runs=parse_runs(values.get("late_runs", "")),
+        late_runs=parse_counts(values.get("late_runs", "")),
+        terrain=values.get("terrain", ""),
+        obstacles=parse_counts(values.get("obstacles", ""), str),
     )

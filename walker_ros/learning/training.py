@@ -75,7 +75,8 @@ class TrainConfig:
     TD3Config.critic_warmup). Ignored when resuming."""
     conditions: dict[str, str] = dataclasses.field(default_factory=dict)
     """Real-robot conditions for evaluation ({name: 'value' or 'low..high'}, see
-    walker_ros.robot.perturbations); the training env is the caller's."""
+    walker_ros.robot.perturbations), as a curriculum ends: a terrain_difficulty, a
+    training aid, evaluates on Gymnasium's terrain. The training env is the caller's."""
     curriculum_steps: int = 0
     """Envs with set_difficulty (PerturbedEnv) widen their conditions from nominal to full
     over this many steps (0: full from the start)."""
@@ -268,7 +269,8 @@ class _TD3Run:
             self.collector = InlineCollector(envs, exploration, cfg.seed, self.step, self.episode)
             self.chunk_steps = len(envs)
         self.evaluator = _Evaluator(self.in_worker and cfg.eval_interval > 0)
-        self.spans = dict(cfg.conditions)
+        at_the_end = Conditions.parse(cfg.conditions).scaled(1.0)
+        self.spans = {name: str(span) for name, span in at_the_end.spans.items()}
         self.solved = (self.out / "solved.json").exists()
         self.lost: EnvUnavailable | None = None
         self.losses: dict[str, list[torch.Tensor]] = {"critic_loss": [], "actor_loss": []}

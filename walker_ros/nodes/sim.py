@@ -221,6 +221,8 @@ class SimNode(Node):
             self.late_steps,
             self.longest_late,
             dict(self.late_runs + Counter({self.late_run: 1} if self.late_run else {})),
+            "hardcore" if self.sim.hardcore else "normal",
+            dict(self.sim.terrain.obstacles),
         )
         self.episode_pub.publish(contract.episode_message(summary, self.stamp))
         # A console is how a launch user sees progress. Lockstep sims serve a learner or an

@@ -160,7 +160,10 @@ class TrainerNode(Node):
             maximum=1.0,
         )
         self.curriculum_steps = declare_(
-            "curriculum_steps", 0, "env steps over which perturb.* widen from nominal", minimum=0
+            "curriculum_steps",
+            0,
+            "env steps over which perturb.* widen from nominal (terrain_difficulty: rises to 1)",
+            minimum=0,
         )
         # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
         self.conditions = declare_conditions(self)

@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from walker_ros import contract
+from walker_ros.robot.terrain import Terrain
 from walker_ros.robot.walker_env import DT, RobotState, Step, WalkerSim
 
 _SEED_SALT = 0x5EED_0BAD  # the perturbation RNG is apart from the env's own
@@ -43,6 +44,7 @@ class Condition:
     maximum: float = math.inf
     integer: bool = False
     open_minimum: bool = False  # the minimum itself is refused (a strength of 0)
+    eases: bool = False  # off nominal the run is easier: a curriculum ends at nominal
 
 
 CONDITIONS = (
@@ -106,6 +108,15 @@ CONDITIONS = (
     Condition("push_impulse", 0.0, "N*s", "horizontal impulse on the hull (0: no pushes)", 0.0),
     Condition(
         "push_interval", 2.0, "s", "mean time between pushes (Poisson)", 0.0, open_minimum=True
+    ),
+    Condition(
+        "terrain_difficulty",
+        1.0,
+        "fraction",
+        "hardcore: each stump, stairs or pit is kept with this probability, else grass",
+        0.0,
+        maximum=1.0,
+        eases=True,
     ),
 )
 BY_NAME = {c.name: c for c in CONDITIONS}
@@ -221,12 +232,16 @@ class Conditions:
         return values
 
     def scaled(self, fraction: float) -> Conditions:
-        """Every span moved `fraction` of the way from nominal (a training curriculum);
+        """Every span moved `fraction` of the way from nominal (a training curriculum), or
+        for a condition that eases the run (the terrain) from the span to nominal;
         whole-number conditions round their bounds."""
         spans = {}
         for name, span in self.spans.items():
             c = BY_NAME[name]
-            low, high = (c.nominal + fraction * (x - c.nominal) for x in (span.low, span.high))
+            if c.eases:
+                low, high = (x + fraction * (c.nominal - x) for x in (span.low, span.high))
+            else:
+                low, high = (c.nominal + fraction * (x - c.nominal) for x in (span.low, span.high))
             if c.integer:
                 low, high = round(low), round(high)
             spans[name] = Span(low, high)
@@ -276,15 +291,20 @@ class PerturbedWalker:
     def hardcore(self) -> bool:
         return self.sim.hardcore
 
+    @property
+    def terrain(self) -> Terrain:
+        return self.sim.terrain
+
     def close(self) -> None:
         self.sim.close()
 
     def reset(self, seed: int | None = None) -> Step:
         """Start an episode and draw its conditions; `seed` reseeds env and conditions."""
-        step = self.sim.reset(seed=seed)
         if seed is not None:
             self.rng = np.random.default_rng([seed, _SEED_SALT])
         self.values = v = self.conditions.draw(self.rng)
+        self.sim.terrain.keep, self.sim.terrain.rng = v["terrain_difficulty"], self.rng
+        step = self.sim.reset(seed=seed)
         if v["motor_strength"] != 1.0:
             walker = self.env.unwrapped
             walker.joints = [_ScaledMotor(j, v["motor_strength"]) for j in walker.joints]
@@ -305,8 +325,10 @@ class PerturbedWalker:
         self.in_flight.clear()
 
     def in_force(self) -> dict[str, float]:
-        """This episode's values of the conditions that are not nominal."""
-        return {n: x for n, x in self.values.items() if x != BY_NAME[n].nominal}
+        """This episode's values of the conditions that are not nominal (and apply: the
+        terrain's only on hardcore)."""
+        inert = () if self.hardcore else ("terrain_difficulty",)
+        return {n: x for n, x in self.values.items() if x != BY_NAME[n].nominal and n not in inert}
 
     def receive(self, action: np.ndarray) -> bool:
         """A command arrives: False when it is lost (the last one stays held). A late one

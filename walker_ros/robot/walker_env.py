@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from walker_ros.robot.terrain import Terrain
+
 ENV_ID = "BipedalWalker-v3"
 HARDCORE_ENV_ID = "BipedalWalkerHardcore-v3"
 FPS = 50
@@ -81,6 +83,8 @@ class WalkerSim:
     def __init__(self, hardcore: bool = False, render_mode: str | None = None):
         self.hardcore = hardcore
         self.env = make_env(hardcore, render_mode=render_mode)  # "rgb_array": env.render() works
+        self.terrain = Terrain()  # the obstacles of each episode's terrain
+        self.terrain.attach(self.env.unwrapped)
         self._previous_velocity: tuple[float, float] | None = None
 
     def reset(self, seed: int | None = None) -> Step:
