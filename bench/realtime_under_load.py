@@ -1,11 +1,13 @@
 """Falls over ROS when the policy's answers come late: `sim` (realtime, x4) and `td3_policy`
 in their own processes while busy processes compete for the cores, once per model, in the
-same run. Prints each model's fall rate and mean return over the episodes, how often the sim
-stepped with no new command (the episode message's late_steps) and how long those runs of held
-steps were (late_runs), and the same runs in process under the suite's late-command rows, to
-compare. Not a test.
+same run. Prints each model's fall rate and mean return over the episodes beside the same
+episodes in lockstep in process (the baseline: same terrains, every answer on time), how often
+the sim stepped with no new command (the episode message's late_steps) and how long those runs
+of held steps were (late_runs), and the same runs in process under the suite's late-command
+rows, to compare. Not a test.
 
 Usage: python bench/realtime_under_load.py [--busy 8] [--episodes 20] [--models nominal robust]
+       [--hardcore]
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from walker_ros import contract
+from walker_ros.deployment.policies import load_act
+from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.robustness import SUITE
 from walker_ros.learning.hardware import cpu_name
 from walker_ros.robot.perturbations import Conditions, PerturbedWalker
@@ -40,11 +44,12 @@ def busy_processes(n: int) -> list[subprocess.Popen]:
     return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
 
 
-def run_model(model: str, episodes: int, seed: int, rate: float) -> list:
+def run_model(model: str, episodes: int, seed: int, rate: float, hardcore: bool) -> list:
     """Episodes of sim + td3_policy (model) in two processes, as their episode messages say."""
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)}
     log = ["--log-level", "warn"]
     sim_args = ["-p", f"real_time_factor:={rate}", "-p", f"seed:={seed}", *log]
+    sim_args += ["-p", f"hardcore:={str(hardcore).lower()}"]
     policy_args = ["-p", f"model:={model}", *log] if model else log
     children = [
         subprocess.Popen([WALKER_ROS, "sim", "--ros-args", *sim_args], env=env),
@@ -62,7 +67,7 @@ def run_model(model: str, episodes: int, seed: int, rate: float) -> list:
     )
     executor = EventsExecutor(context=context)
     executor.add_node(node)
-    deadline = time.monotonic() + episodes * 1600 / (50 * rate) * 3 + 60
+    deadline = time.monotonic() + episodes * 2000 / (50 * rate) * 3 + 60
     try:
         while len(summaries) < episodes and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
@@ -115,24 +120,28 @@ def main() -> int:
     parser.add_argument("--models", nargs="+", default=["nominal", "robust"])
     parser.add_argument("--rate", type=float, default=4.0, help="real_time_factor (4)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--hardcore", action="store_true", help="BipedalWalkerHardcore-v3")
     args = parser.parse_args()
+    terrain = "hardcore" if args.hardcore else "normal"
     print(
         f"{cpu_name()}, {os.cpu_count()} cores, {args.busy} busy processes, "
-        f"real_time_factor {args.rate}"
+        f"real_time_factor {args.rate}, {terrain} terrain"
     )
     load = busy_processes(args.busy)
     try:
         for model in args.models:
             name = "" if model == "nominal" else model  # "": the shipped default
-            episodes = run_model(name, args.episodes, args.seed, args.rate)
+            episodes = run_model(name, args.episodes, args.seed, args.rate, args.hardcore)
             falls = sum(e.outcome == "fell" for e in episodes)
             n = max(len(episodes), 1)
             mean = sum(e.episode_return for e in episodes) / n
             runs = sum((Counter(e.late_runs) for e in episodes), Counter())
             steps = sum(e.steps for e in episodes)
+            lockstep = evaluate(load_act("td3", name or None), n, args.seed, args.hardcore)
             print(
-                f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f}; "
-                f"{held_share(runs, steps)}",
+                f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f} "
+                f"(lockstep in process: {lockstep.outcomes.count('fell')} fell, mean "
+                f"{np.mean(lockstep.returns):.1f}); {held_share(runs, steps)}",
                 flush=True,
             )
     finally:

@@ -37,7 +37,7 @@ SMOKE = {
     ),
     "trainer_over_ros.py": (["--sims", "1", "--steps", "50", "--start", "100"], "learning steps/s"),
     "realtime_under_load.py": (
-        ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8"],
+        ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8", "--hardcore"],
         "in process, the suite's rows",
     ),
 }
