@@ -92,6 +92,7 @@ def test_episode_message_round_trip():
         {1: 9, 2: 2, 5: 1, 10: 1},
         "hardcore",
         {"stump": 3, "pit": 2, "stairs": 1},
+        "pit",
     )
     msg = contract.episode_message(perturbed, contract.stamp(3))
     assert contract.episode_summary(msg) == perturbed

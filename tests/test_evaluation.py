@@ -60,8 +60,9 @@ def test_json_output(capsys):
     assert cli.main(["evaluate", "--policy", "random", "--episodes", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     keys = {"mean", "std", "min", "max", "fall_rate", "finish_rate", "episodes", "returns"}
-    assert set(out) == keys
+    assert set(out) == keys | {"falls_at"}
     assert out["episodes"] == 2 and len(out["returns"]) == 2
+    assert out["falls_at"] == {}  # no obstacles on the normal terrain
 
 
 @pytest.mark.parametrize("content", [None, b"", b"not a torch file", b"PK\x03\x04garbage"])
@@ -78,8 +79,12 @@ def test_bad_model_file_is_one_line_and_exit_2(tmp_path, capsys, content):
 @pytest.mark.slow
 def test_the_hardcore_model_crosses_the_hardcore_sim_through_ros_as_in_process(own_domain):
     """Stumps, pits and stairs in lockstep: the sim node with hardcore:=true and the policy
-    node give the in-process returns exactly."""
-    local = evaluate(load_act("td3", "hardcore"), 2, seed=12, hardcore=True)
-    through_ros = evaluate_through_ros(load_act("td3", "hardcore"), 2, seed=12, hardcore=True)
+    node give the in-process returns exactly, and the same obstacle for each fall."""
+    local = evaluate(load_act("td3", "hardcore"), 3, seed=12, hardcore=True)
+    through_ros = evaluate_through_ros(load_act("td3", "hardcore"), 3, seed=12, hardcore=True)
     assert through_ros.returns == local.returns
     assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
+    assert through_ros.fell_at == local.fell_at and "fell" in local.outcomes
+    assert all(
+        bool(kind) == (outcome == "fell") for kind, outcome in zip(local.fell_at, local.outcomes)
+    )

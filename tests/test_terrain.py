@@ -92,6 +92,21 @@ def test_the_difficulty_is_in_force_only_on_hardcore():
     assert hardcore.in_force() == {"terrain_difficulty": 0.5}
 
 
+def test_each_obstacle_is_noted_where_it_starts():
+    walker = hardcore_walker()
+    walker.reset(seed=5)
+    starts = walker.terrain.starts
+    assert [x for x, _ in starts] == sorted(x for x, _ in starts)
+    assert len(starts) == sum(walker.terrain.obstacles.values())
+    polygons = [b for b in ground(walker.env) if len(b) == 4]
+    for x, kind in starts:  # each obstacle's first polygon has its left edge there (float32)
+        assert any(abs(min(v[0] for v in poly) - x) < 1e-4 for poly in polygons), (x, kind)
+    first, kind = starts[0]
+    assert walker.terrain.reached(first - terrain.REACH - 0.01) == ""
+    assert walker.terrain.reached(first - terrain.REACH + 0.01) == kind
+    assert walker.terrain.reached(starts[1][0] + 0.5) == starts[1][1]
+
+
 def test_a_gymnasium_whose_generator_changed_is_an_error(monkeypatch):
     monkeypatch.setattr(terrain, "_OBSTACLE_DRAW", (9, 9))
     with pytest.raises(RuntimeError, match="no longer matches this Gymnasium"):

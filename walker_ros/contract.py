@@ -344,6 +344,7 @@ class EpisodeSummary:
     late_runs: dict[int, int] = field(default_factory=dict)  # run length -> how many runs
     terrain: str = ""  # "normal" or "hardcore" ("": not known, a bag from before it was sent)
     obstacles: dict[str, int] = field(default_factory=dict)  # hardcore: "stump" -> how many
+    fell_at: str = ""  # a fall on hardcore: the obstacle the hull had reached ("" if none)
 
 
 def format_counts(counts: dict) -> str:
@@ -372,6 +373,7 @@ def episode_message(summary: EpisodeSummary, t: Time) -> DiagnosticArray:
         KeyValue(key="late_runs", value=format_counts(summary.late_runs)),
         KeyValue(key="terrain", value=summary.terrain),
         KeyValue(key="obstacles", value=format_counts(summary.obstacles)),
+        KeyValue(key="fell_at", value=summary.fell_at),
     ]
     status.values += [
         KeyValue(key=CONDITION_KEY + name, value=repr(value))
@@ -401,4 +403,5 @@ def episode_summary(msg: DiagnosticArray) -> EpisodeSummary:
         late_runs=parse_counts(values.get("late_runs", "")),
         terrain=values.get("terrain", ""),
         obstacles=parse_counts(values.get("obstacles", ""), str),
+        fell_at=values.get("fell_at", ""),
     )

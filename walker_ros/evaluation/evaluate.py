@@ -64,7 +64,7 @@ def evaluate(
             total += step.reward
         act(sensed(step))  # a policy node answers the last observation too (its RNG moves on)
         n = sim.episode_steps
-        result.add(total, step.outcome, n)
+        result.add(total, step.outcome, n, sim.fell_at(step))
         if on_episode is not None:
             on_episode(index, total, step.outcome, n)
     sim.close()
@@ -119,7 +119,7 @@ def evaluate_in_pieces(
     done = None if on_piece is None else (lambda _, piece: on_piece(piece))
     result = Evaluation()
     for piece in fan.map(evaluate_piece, pieces, done, names):
-        for values in zip(piece.returns, piece.outcomes, piece.steps):
+        for values in zip(piece.returns, piece.outcomes, piece.steps, piece.fell_at):
             result.add(*values)
     return result
 
@@ -225,4 +225,7 @@ def report(args: argparse.Namespace, result: Evaluation) -> int:
             f"fall rate {summary['fall_rate']:.0%}, finish rate {summary['finish_rate']:.0%}"
             f" over {summary['episodes']} episodes"
         )
+        if summary["falls_at"]:
+            falls = ", ".join(f"{k} {n}" for k, n in sorted(summary["falls_at"].items()))
+            print(f"falls by the obstacle reached: {falls}")
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,11 +15,14 @@ class Evaluation:
     returns: list[float] = field(default_factory=list)
     outcomes: list[str] = field(default_factory=list)
     steps: list[int] = field(default_factory=list)
+    fell_at: list[str] = field(default_factory=list)
+    """Per episode: for a fall on hardcore, the obstacle the hull had reached, else ""."""
 
-    def add(self, episode_return: float, outcome: str, steps: int) -> None:
+    def add(self, episode_return: float, outcome: str, steps: int, fell_at: str = "") -> None:
         self.returns.append(float(episode_return))
         self.outcomes.append(outcome)
         self.steps.append(int(steps))
+        self.fell_at.append(fell_at)
 
     def summary(self) -> dict:
         r = np.array(self.returns)
@@ -31,5 +35,6 @@ class Evaluation:
             "fall_rate": self.outcomes.count("fell") / n,
             "finish_rate": self.outcomes.count("finished") / n,
             "episodes": n,
+            "falls_at": dict(Counter(kind for kind in self.fell_at if kind)),
             "returns": self.returns,
         }

@@ -210,7 +210,7 @@ class SimNode(Node):
         self.advance_clock()
         self.publish_step(step, with_reward=False)
 
-    def publish_episode(self, outcome: str) -> None:
+    def publish_episode(self, outcome: str, fell_at: str = "") -> None:
         summary = contract.EpisodeSummary(
             self.episode_index,
             self.seed,
@@ -223,6 +223,7 @@ class SimNode(Node):
             dict(self.late_runs + Counter({self.late_run: 1} if self.late_run else {})),
             "hardcore" if self.sim.hardcore else "normal",
             dict(self.sim.terrain.obstacles),
+            fell_at,
         )
         self.episode_pub.publish(contract.episode_message(summary, self.stamp))
         # A console is how a launch user sees progress. Lockstep sims serve a learner or an
@@ -260,7 +261,7 @@ class SimNode(Node):
         if step.done:
             # Before the step's sensors: whoever has the sensors of a final step has (almost
             # surely) its outcome too. DDS orders messages per topic only.
-            self.publish_episode(step.outcome)
+            self.publish_episode(step.outcome, self.sim.fell_at(step))
             self.episode_over = True
         self.publish_step(step, with_reward=True)
         # Lockstep answers every observation with one command, the last one included: that

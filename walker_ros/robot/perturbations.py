@@ -295,6 +295,10 @@ class PerturbedWalker:
     def terrain(self) -> Terrain:
         return self.sim.terrain
 
+    def fell_at(self, step: Step) -> str:
+        """For a step that fell on hardcore, the obstacle the hull had reached ("" otherwise)."""
+        return self.terrain.reached(step.state.hull_position[0]) if step.fell else ""
+
     def close(self) -> None:
         self.sim.close()
 

@@ -83,7 +83,7 @@ class RosHarness:
         def on_message(msg: DiagnosticArray) -> None:
             summary = contract.episode_summary(msg)
             if len(result.returns) < episodes:
-                result.add(summary.episode_return, summary.outcome, summary.steps)
+                result.add(summary.episode_return, summary.outcome, summary.steps, summary.fell_at)
                 if on_episode is not None:
                     on_episode(
                         summary.index, summary.episode_return, summary.outcome, summary.steps
