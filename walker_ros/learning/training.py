@@ -31,7 +31,7 @@ from walker_ros.learning.hardware import (
 from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
 from walker_ros.learning.worker import Worker
 from walker_ros.robot.command_history import CommandHistory, HistoryAct
-from walker_ros.robot.perturbations import Conditions
+from walker_ros.robot.perturbations import EASING_CONDITIONS, Conditions
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable
 
 EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
@@ -269,8 +269,8 @@ class _TD3Run:
             self.collector = InlineCollector(envs, exploration, cfg.seed, self.step, self.episode)
             self.chunk_steps = len(envs)
         self.evaluator = _Evaluator(self.in_worker and cfg.eval_interval > 0)
-        at_the_end = Conditions.parse(cfg.conditions).scaled(1.0)
-        self.spans = {name: str(span) for name, span in at_the_end.spans.items()}
+        # Evaluations run the conditions as a curriculum ends: a terrain_difficulty at nominal.
+        self.spans = {n: v for n, v in cfg.conditions.items() if n not in EASING_CONDITIONS}
         self.solved = (self.out / "solved.json").exists()
         self.lost: EnvUnavailable | None = None
         self.losses: dict[str, list[torch.Tensor]] = {"critic_loss": [], "actor_loss": []}

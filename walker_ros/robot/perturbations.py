@@ -121,6 +121,8 @@ CONDITIONS = (
 )
 BY_NAME = {c.name: c for c in CONDITIONS}
 NOISE_SENSORS = tuple(c.name for c in CONDITIONS if c.name.startswith("noise."))
+# Conditions that make a run easier off nominal (a curriculum ends with them at nominal).
+EASING_CONDITIONS = tuple(c.name for c in CONDITIONS if c.eases)
 # Conditions that draw from the episode's RNG at steps, not only at resets.
 STEP_DRAWS = (*NOISE_SENSORS, "effort_noise", "command_drop", "command_late", "push_impulse")
 
