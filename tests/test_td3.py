@@ -148,6 +148,22 @@ def test_n_step_targets_follow_the_ring_and_stop_at_its_newest_row():
     assert continues[:, 0].tolist() == [0.0, 0.25, 0.5, 0.25, 0.5]
 
 
+@pytest.mark.parametrize("capacity", [5, 10, 3])
+def test_a_saved_ring_resumes_into_any_capacity_oldest_first(capacity):
+    ring = stream_buffer(5)  # rows 0-1 hold steps 5-6, rows 2-4 steps 2-4
+    resumed = ReplayBuffer(1, 1, capacity, torch.Generator())
+    resumed.load_state_dict(ring.state_dict())
+    if capacity == 5:  # the same ring, row for row
+        assert (resumed.size, resumed.pos) == (5, 2) and torch.equal(resumed.table, ring.table)
+        return
+    kept = [2, 10, 11, 20, 21][-capacity:]  # the steps' observations, oldest first
+    assert resumed.obs[: len(kept), 0].tolist() == kept
+    assert (resumed.size, resumed.pos) == (len(kept), len(kept) % capacity)
+    resumed.add([22.0], [0.0], 8.0, [23.0], False)  # step 7 goes on from the newest, step 6
+    _, _, rewards, next_obs, _ = resumed.n_step_batch(torch.tensor([len(kept) - 2]), 3, 0.5)
+    assert (rewards.item(), next_obs.item()) == (6 + 0.5 * 7 + 0.25 * 8, 23.0)
+
+
 def test_one_step_targets_are_the_n_step_targets_of_n_1():
     buffer = stream_buffer(10)
     one = buffer.n_step_batch(torch.arange(7), 1, 0.98)

@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from walker_ros import contract
 from walker_ros.deployment.models import model_path
 from walker_ros.learning.tabular import MonteCarlo, QLearning
-from walker_ros.learning.td3 import TD3, ReplayBuffer, load_tensors
+from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, load_tensors
 from walker_ros.learning.training import train_tabular
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
@@ -74,6 +74,14 @@ def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
     with pytest.raises(StartupError, match=r"checkpoint\.pt: .* resume with layer_norm:=true"):
         other.train(lambda: False)
     assert int(load_tensors(out / "checkpoint.pt")["step"]) == 450
+
+    # a resumed run may change its buffer's capacity: it keeps the newest transitions it held
+    resized = tiny_td3(out, total_steps=500, buffer_size=200)
+    smaller = ros.add(TrainerNode, parameter_overrides=resized)
+    smaller.train(lambda: False)
+    state = load_tensors(out / "checkpoint.pt")
+    assert len(state["agent"]["buffer"]["obs"]) == 200 and int(state["step"]) == 500
+    assert json.loads((out / "config.json").read_text())["td3"]["buffer_size"] == 200
 
 
 def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path):
@@ -217,6 +225,7 @@ def test_bad_parameters_are_startup_errors(ros):
 def test_the_recipe_gives_the_defaults_and_parameters_override_them(ros):
     fast = ros.add(TrainerNode)  # the default recipe
     assert (fast.hidden, fast.layer_norm) == ([128, 128], True)
+    assert fast.buffer_size == TD3Config().buffer_size
     classic = ros.add(TrainerNode, parameter_overrides=params(recipe="classic"))
     assert (classic.hidden, classic.batch_size, classic.layer_norm) == ([400, 300], 100, False)
     mine = ros.add(TrainerNode, parameter_overrides=params(recipe="classic", hidden=[64, 32]))

@@ -255,11 +255,19 @@ class ReplayBuffer:
         return state | {"pos": torch.tensor(self.pos)}
 
     def load_state_dict(self, state: dict) -> None:
-        n = len(state["obs"])
-        for name in self.COLUMNS:
-            getattr(self, name)[:n] = state[name].to(self.table.device)
+        """Restore state_dict(), into a ring of any capacity: where it differs from the saved
+        one's, the rows come oldest first (into a smaller ring only the newest), so a resumed
+        run may grow or shrink its buffer."""
+        n, pos = len(state["obs"]), int(state["pos"])
+        rows = {name: state[name] for name in self.COLUMNS}
+        if n > self.capacity or (n < self.capacity and pos != n):  # the saved ring had wrapped
+            newest = slice(max(n - self.capacity, 0), n)
+            rows = {name: torch.cat([t[pos:], t[:pos]])[newest] for name, t in rows.items()}
+            n = pos = min(n, self.capacity)
+        for name, column in rows.items():
+            getattr(self, name)[:n] = column.to(self.table.device)
         self.size = n
-        self.pos = int(state["pos"])
+        self.pos = pos % self.capacity
 
 
 class TD3:

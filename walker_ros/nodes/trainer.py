@@ -75,6 +75,13 @@ class TrainerNode(Node):
         self.batch_size = declare_(
             "batch_size", recipe.batch_size, "td3: minibatch size", minimum=1
         )
+        self.buffer_size = declare_(
+            "buffer_size",
+            200_000,
+            "td3: replay buffer capacity in transitions (a resumed run may change it: the "
+            "newest it held are kept)",
+            minimum=1,
+        )
         self.learning_starts = declare_(
             "learning_starts",
             10_000,
@@ -261,6 +268,7 @@ class TrainerNode(Node):
         )
         agent_cfg = TD3Config(
             batch_size=self.batch_size,
+            buffer_size=self.buffer_size,
             learning_starts=self.learning_starts,
             actor_lr=self.actor_lr,
             hidden=tuple(self.hidden),
