@@ -45,6 +45,7 @@ class Condition:
     integer: bool = False
     open_minimum: bool = False  # the minimum itself is refused (a strength of 0)
     eases: bool = False  # off nominal the run is easier: a curriculum ends at nominal
+    hardcore_only: bool = False  # applies only on hardcore terrain (else never in force)
 
 
 CONDITIONS = (
@@ -117,6 +118,7 @@ CONDITIONS = (
         0.0,
         maximum=1.0,
         eases=True,
+        hardcore_only=True,
     ),
 )
 BY_NAME = {c.name: c for c in CONDITIONS}
@@ -333,8 +335,11 @@ class PerturbedWalker:
     def in_force(self) -> dict[str, float]:
         """This episode's values of the conditions that are not nominal (and apply: the
         terrain's only on hardcore)."""
-        inert = () if self.hardcore else ("terrain_difficulty",)
-        return {n: x for n, x in self.values.items() if x != BY_NAME[n].nominal and n not in inert}
+        return {
+            n: x
+            for n, x in self.values.items()
+            if x != BY_NAME[n].nominal and (self.hardcore or not BY_NAME[n].hardcore_only)
+        }
 
     def receive(self, action: np.ndarray) -> bool:
         """A command arrives: False when it is lost (the last one stays held). A late one
