@@ -20,7 +20,11 @@ OVERRIDES = {
     "real_time_factor": ("sim", float, "the sim's speed-up over 50 Hz"),
     "seed": ("sim", int, "the sim's terrain seed"),
     "hardcore": ("sim", bool, "BipedalWalkerHardcore-v3 terrain: true or false"),
-    "model": ("policy", str, "the policy's model: a file or a shipped name (robust, nominal)"),
+    "model": (
+        "policy",
+        str,
+        "the policy's model: a file or a shipped name (robust, nominal, hardcore)",
+    ),
     "use_sim_time": ("all", bool, "every node on the sim's /clock: true or false"),
 }
 

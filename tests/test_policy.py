@@ -116,11 +116,32 @@ def test_td3_runs_the_robust_model_unless_told_otherwise(ros):
     assert cli_default_policy() == "td3"
 
 
-def cli_default_policy() -> str:
+def demo_arguments(argv: list[str]):
     import argparse
 
     from walker_ros.cli import demo
 
     parser = argparse.ArgumentParser()
     demo.add_arguments(parser)
-    return parser.parse_args([]).policy
+    return parser.parse_args(argv)
+
+
+def cli_default_policy() -> str:
+    return demo_arguments([]).policy
+
+
+@pytest.mark.parametrize(
+    "argv, model",
+    [
+        ([], None),
+        (["--hardcore"], "hardcore"),
+        (["--hardcore", "--model", "robust"], "robust"),
+        (["--model", "nominal"], "nominal"),
+        (["--policy", "qlearning", "--hardcore"], None),
+        (["--policy", "random", "--hardcore"], None),
+    ],
+)
+def test_the_demo_runs_the_hardcore_model_on_hardcore_terrain_unless_told(argv, model):
+    from walker_ros.cli.demo import chosen_model
+
+    assert chosen_model(demo_arguments(argv)) == model

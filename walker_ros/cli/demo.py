@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from walker_ros.deployment.models import default_model
+from walker_ros.deployment.models import SHIPPED, default_model, model_path
 from walker_ros.deployment.policies import POLICIES, load_act
 from walker_ros.evaluation.evaluate import evaluate_through_ros
 
@@ -24,6 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="sim seed (default: 0)")
     parser.add_argument("--hardcore", action="store_true", help="BipedalWalkerHardcore-v3")
     parser.add_argument(
+        "--model",
+        help="model file or shipped name (default: the policy's; td3 on --hardcore: hardcore)",
+    )
+    parser.add_argument(
         "--gif",
         default="demo.gif",
         metavar="PATH",
@@ -31,9 +35,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def chosen_model(args: argparse.Namespace) -> str | None:
+    """The model the demo runs: the one asked for, else the shipped model for the terrain
+    (td3 on hardcore: the hardcore model), else the policy's default (None)."""
+    if args.model or not args.hardcore:
+        return args.model
+    return "hardcore" if "hardcore" in SHIPPED.get(args.policy, {}) else None
+
+
 def main(args: argparse.Namespace) -> int:
     """The sim and a policy node in lockstep (see `evaluate_through_ros`), then the GIF."""
-    act = load_act(args.policy, seed=args.seed)  # a ModelError: one line in walker_ros.cli
+    model = chosen_model(args)
+    act = load_act(args.policy, model, seed=args.seed)  # a ModelError: one line in cli
     actions: list[np.ndarray] = []  # what the policy answered, in order
 
     def recording(obs: np.ndarray) -> np.ndarray:
@@ -46,8 +59,13 @@ def main(args: argparse.Namespace) -> int:
             f"episode {index}: return {episode_return:8.2f}  ({outcome}, {steps} steps)", flush=True
         )
 
+    terrain = "hardcore" if args.hardcore else "normal"
+    running = f"{args.policy}_policy"
+    if args.policy in SHIPPED or model:
+        running += f" ({model_path(args.policy, model).name})"
     print(
-        f"sim (lockstep, seed {args.seed}) + {args.policy}_policy, {args.episodes} episodes",
+        f"sim (lockstep, {terrain} terrain, seed {args.seed}) + {running}, "
+        f"{args.episodes} episode{'' if args.episodes == 1 else 's'}",
         flush=True,
     )
     try:
