@@ -28,6 +28,7 @@ import argparse
 import csv
 import json
 import multiprocessing
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -149,7 +150,7 @@ def train_seed(
     return result
 
 
-def plot(results: list[dict], baseline_s: float, path: Path) -> None:
+def plot(results: list[dict], baseline_s: float, path: Path, cpu: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -166,7 +167,10 @@ def plot(results: list[dict], baseline_s: float, path: Path) -> None:
     ax.axvline(baseline_s / 60, color="red", lw=0.8, ls=":", label="fast recipe, eager (est.)")
     ax.set_xlabel("wall time (min)")
     ax.set_ylabel("evaluation return (10 episodes)")
-    ax.set_title("TD3 on BipedalWalker-v3: return against wall time (dot: 100-episode check)")
+    ax.set_title(
+        "TD3 on BipedalWalker-v3: return against wall time (dot: 100-episode check)\n"
+        f"on {cpu} ({os.cpu_count()} CPUs)"
+    )
     ax.legend(loc="lower right")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -249,7 +253,7 @@ def main() -> int:
     for name, (rate, steps) in peers.items():
         print(f"{name} estimate: {steps / rate / baseline_s:.2f}x the fast recipe's eager time")
     if args.plot:
-        plot(results, baseline_s, args.plot)
+        plot(results, baseline_s, args.plot, cpu_name())
         print(f"plot: {args.plot}")
     if args.json:
         summary = {

@@ -31,7 +31,7 @@ SMOKE = {
     "time_to_solve.py": (
         [
             *("--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs"),
-            *("--peer-steps", "70", "--speed-steps", "200"),
+            *("--peer-steps", "70", "--speed-steps", "200", "--plot", "{tmp}/curve.png"),
         ],
         "SBX SAC estimate",
     ),
