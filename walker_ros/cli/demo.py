@@ -35,6 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def episodes(count: int) -> str:
+    return f"{count} episode" if count == 1 else f"{count} episodes"
+
+
 def chosen_model(args: argparse.Namespace) -> str | None:
     """The model the demo runs: the one asked for, else the shipped model for the terrain
     (td3 on hardcore: the hardcore model), else the policy's default (None)."""
@@ -65,7 +69,7 @@ def main(args: argparse.Namespace) -> int:
         running += f" ({model_path(args.policy, model).name})"
     print(
         f"sim (lockstep, {terrain} terrain, seed {args.seed}) + {running}, "
-        f"{args.episodes} episode{'' if args.episodes == 1 else 's'}",
+        f"{episodes(args.episodes)}",
         flush=True,
     )
     try:
@@ -74,7 +78,7 @@ def main(args: argparse.Namespace) -> int:
         )
     except KeyboardInterrupt:
         return 0
-    print(f"mean return over {len(result.returns)} episodes: {np.mean(result.returns):.2f}")
+    print(f"mean return over {episodes(len(result.returns))}: {np.mean(result.returns):.2f}")
     if args.gif:
         # The sim applies the first episode's answers but the last (it starts episode 1).
         return write_gif(args, result.steps[0], actions[: result.steps[0]])
