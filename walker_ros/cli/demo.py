@@ -36,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def episodes(count: int) -> str:
+    """'1 episode', '3 episodes'."""
     return f"{count} episode" if count == 1 else f"{count} episodes"
 
 
