@@ -6,12 +6,13 @@ For each seed it reports the wall time and env steps of the snapshot that passed
 (the check runs beside the training, in the evaluator process) and their ratio to two
 baselines, each its env steps/s measured here (bench/recipe_speed.py's measurement) times the
 steps it needed: the classic recipe (td3.pt's, 340,000 steps) and the fast recipe with eager
-updates and plain critics (session 4's default: 170,000 steps, the median of its three
-seeds). A shared machine's speed drifts over minutes, so each seed's ratio to the fast recipe
-is to that baseline's speed measured just before and after the seed, where it ran. The peers,
-estimated the same way: Stable-Baselines3's TD3 and SBX's (JAX) TD3 with the RL Zoo settings
-times the Zoo's ~743k steps to a rolling 300, and SBX's SAC with the Zoo settings times the
-Zoo's 500k-step run (297.7 at its end: a lower bound). Draws return against wall time.
+updates and plain critics (the default recipe before its critics were layer-normalised:
+170,000 steps, the median of its three seeds). A shared machine's speed drifts over minutes,
+so each seed's ratio to the fast recipe is to that baseline's speed measured just before and
+after the seed, where it ran. The peers, estimated the same way: Stable-Baselines3's TD3 and
+SBX's (JAX) TD3 with the RL Zoo settings times the Zoo's ~743k steps to a rolling 300, and
+SBX's SAC with the Zoo settings times the Zoo's 500k-step run (297.7 at its end: a lower
+bound). Draws return against wall time.
 
 The seeds are independent pieces: `--address` runs them as Ray tasks on a cluster, two CPUs
 each (the learner and its collector), every seed's folder on the node that ran it. The default
@@ -99,8 +100,8 @@ def sbx_steps_per_s(algorithm: str, steps: int, warmup: int) -> float:
 
 
 def fast_eager_steps_per_s(steps: int) -> float:
-    """The baseline's speed: the fast recipe as session 4 timed it (worker collection, eager
-    updates, plain critics)."""
+    """The baseline's speed: the fast recipe with worker collection, eager updates and plain
+    critics."""
     return steps_per_s("fast", "fp32", in_worker=True, steps=steps, layer_norm=False)
 
 

@@ -83,7 +83,7 @@ def test_a_signal_while_the_executor_holds_a_future_lock_still_stops():
 
 
 # A start-up stop that cut a Box2D joint definition's constructor short left an object with no
-# C++ side, whose __del__ printed a TypeError traceback (the sim's stop-test flake, session 6).
+# C++ side, whose __del__ printed a TypeError traceback (the sim's stop-test flake of 2026-12-17).
 SIGNAL_INSIDE_A_BOX2D_CONSTRUCTOR = """
     import os, signal, sys
     import rclpy
