@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -62,6 +64,21 @@ def hand_over_last_messages(node: Node, seconds: float) -> None:
             return
 
 
+@contextmanager
+def services_answering(node: Node) -> Iterator[None]:
+    """Spin `node` on a thread of its own for the block: a node busy with a job (the
+    trainer) still answers its parameter services, as every ROS node must."""
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, name="services", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        executor.shutdown()
+        thread.join()
+
+
 def run(
     make_node: Callable[[], Node],
     args: list[str] | None = None,
@@ -70,7 +87,8 @@ def run(
     """Init, spin until SIGINT/SIGTERM, destroy, shut down; user errors end in one line.
 
     `work(node, stopped)` replaces spinning for a node with a job of its own (the trainer):
-    it runs until done or until `stopped()` turns true, and returns the exit code.
+    it runs until done or until `stopped()` turns true, and returns the exit code; the node's
+    services answer meanwhile, from a thread of their own.
 
     Signals (`stopping`) abort the start-up at once and later only set a flag, which a steady
     timer turns into the future the executor waits on: a callback is never cut off halfway
@@ -84,7 +102,8 @@ def run(
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = make_node()
         if work is not None:
-            return work(node, stopping.requested)
+            with services_answering(node):
+                return work(node, stopping.requested)
         done = Future()
 
         def poll_stop() -> None:
