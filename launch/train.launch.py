@@ -5,19 +5,17 @@ stepping them together like a vector env.
 
 The launch ends when the trainer does (total_steps reached, or a sim lost: it writes its
 checkpoint first) or when a sim does (the trainer then stops with its checkpoint). Ctrl-C
-writes the checkpoint too; the same output resumes the run.
+writes the checkpoint too; the same output resumes the run. A node's failure (a trainer that
+lost a sim) makes `ros2 launch` exit 1.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-
-def ending(name: str) -> list:
-    """What a node's exit does: the launch shuts down, as ROS's own launch files do."""
-    return [LogInfo(msg=f"{name} ended: ending the launch"), Shutdown(reason=f"{name} ended")]
+from walker_ros.nodes.launching import NODE_ENV, ending
 
 
 def sims_and_trainer(context):
@@ -40,6 +38,7 @@ def sims_and_trainer(context):
             parameters=[params_file, shared, {"seed": seed + i}],  # a terrain sequence of its own
             remappings=[("/tf", "tf")],
             output="screen",
+            additional_env=NODE_ENV,
             on_exit=ending(f"{namespace}/sim"),
         )
         for i, namespace in enumerate(namespaces, start=1)
@@ -54,6 +53,7 @@ def sims_and_trainer(context):
             executable="trainer",
             parameters=[params_file, shared, trainer],
             output="screen",
+            additional_env=NODE_ENV,
             on_exit=ending("trainer"),
         )
     )

@@ -4,15 +4,18 @@
     ros2 launch walker_ros walk.launch.py real_time_factor:=4 seed:=7 hardcore:=true
 
 The launch ends when any of its nodes ends (a recorder refusing an existing bag, a policy
-whose model does not load): the others are stopped, and the error is on the console.
+whose model does not load): the others are stopped, the error is on the console, and a node's
+failure makes `ros2 launch` exit 1. With rviz:=true and no RViz installed, nothing starts.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
+
+from walker_ros.nodes.launching import NODE_ENV, ending, require_package
 
 POLICIES = ["td3", "qlearning", "mc", "random"]
 # Launch arguments that set a node parameter when given; empty: the params file's value.
@@ -42,8 +45,11 @@ def given(context, kind, name: str):
 
 
 def nodes(context):
-    """The sim, the policy and (record:=true) the recorder, with the arguments given; each
-    one's exit ends the launch."""
+    """The sim, the policy, (record:=true) the recorder and (rviz:=true) RViz, with the
+    arguments given; each walker_ros node's exit ends the launch. Every check comes first."""
+    rviz = IfCondition(LaunchConfiguration("rviz")).evaluate(context)
+    if rviz:
+        require_package("rviz2", "rviz:=true")
     params_file = LaunchConfiguration("params_file")
     namespace = LaunchConfiguration("namespace").perform(context)
     record = IfCondition(LaunchConfiguration("record")).evaluate(context)
@@ -59,7 +65,13 @@ def nodes(context):
     policy = LaunchConfiguration("policy").perform(context)
     # In a namespace the walker's TF goes there too: several walkers share frame names.
     tf = [("/tf", "tf")] if namespace else []
-    common = dict(package="walker_ros", namespace=namespace, output="screen", remappings=tf)
+    common = dict(
+        package="walker_ros",
+        namespace=namespace,
+        output="screen",
+        remappings=tf,
+        additional_env=NODE_ENV,
+    )
     launched = [
         Node(
             executable="sim",
@@ -87,12 +99,16 @@ def nodes(context):
                 **common,
             )
         )
+    if rviz:
+        share = FindPackageShare("walker_ros")
+        launched.append(
+            Node(
+                package="rviz2",
+                executable="rviz2",
+                arguments=["-d", PathJoinSubstitution([share, "rviz", "walker.rviz"])],
+            )
+        )
     return launched
-
-
-def ending(name: str) -> list:
-    """What a node's exit does: the launch shuts down, as ROS's own launch files do."""
-    return [LogInfo(msg=f"{name} ended: ending the launch"), Shutdown(reason=f"{name} ended")]
 
 
 def generate_launch_description():
@@ -128,10 +144,4 @@ def generate_launch_description():
             "rviz", default_value="false", description="open RViz with rviz/walker.rviz"
         ),
     ]
-    rviz = Node(
-        package="rviz2",
-        executable="rviz2",
-        arguments=["-d", PathJoinSubstitution([share, "rviz", "walker.rviz"])],
-        condition=IfCondition(LaunchConfiguration("rviz")),
-    )
-    return LaunchDescription([*arguments, OpaqueFunction(function=nodes), rviz])
+    return LaunchDescription([*arguments, OpaqueFunction(function=nodes)])

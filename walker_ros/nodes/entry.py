@@ -37,6 +37,7 @@ def start(name: str, args: list[str] | None = None) -> int:
     use_own_ros_libraries()
     stopping.install()
     try:
+        stopping.stop_with_parent()
         module, function = EXECUTABLES[name].split(":")
         return getattr(importlib.import_module(module), function)(args)
     except KeyboardInterrupt:

@@ -18,6 +18,7 @@ slow stop shows where it is.
 
 from __future__ import annotations
 
+import ctypes
 import faulthandler
 import os
 import signal
@@ -29,6 +30,8 @@ from contextlib import contextmanager
 STOP_DEADLINE = 2.0  # s from the first signal to the exit
 RETRY_PERIOD = 0.2  # s between KeyboardInterrupts while the start-up goes on
 ESCALATION_GRACE = 3.0  # s after the first signal in which another one continues the stop
+STOP_WITH_PARENT = "WALKER_ROS_STOP_WITH_PARENT"  # "1": SIGTERM when the parent process ends
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 class _State:
@@ -51,6 +54,20 @@ def install() -> None:
     signal.signal(signal.SIGALRM, _on_alarm)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     sys.unraisablehook = _quiet_interrupts
+
+
+def stop_with_parent() -> None:
+    """With STOP_WITH_PARENT=1 in the environment (the launch files set it), the kernel sends
+    this process SIGTERM when its parent ends: a launch that fails or is killed does not leave
+    its nodes running (Linux; elsewhere nothing changes). A node started by hand is left alone,
+    so `nohup walker-ros sim &` outlives its shell."""
+    if os.environ.get(STOP_WITH_PARENT) != "1" or not sys.platform.startswith("linux"):
+        return
+    parent = os.getppid()
+    if ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:
+        return
+    if os.getppid() != parent:  # it ended before the request took effect
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 def _quiet_interrupts(unraisable: sys.UnraisableHookArgs) -> None:

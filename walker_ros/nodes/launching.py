@@ -1,0 +1,44 @@
+"""What the launch files share: a node's exit ends the launch, with the node's failure in the
+launch's exit code; optional tools are found before anything starts; nodes stop with it.
+
+Only the launch files import this (launch and launch_ros come with a ROS install)."""
+
+from __future__ import annotations
+
+from walker_ros.nodes.stopping import STOP_WITH_PARENT
+
+# Every node of a launch file gets this: it stops (SIGTERM) when its launch process ends,
+# however that ends, so a launch that fails or is killed never leaves it running.
+NODE_ENV = {STOP_WITH_PARENT: "1"}
+
+
+class NodeFailed(RuntimeError):
+    """A node of the launch exited with an error: launch logs this line and exits 1."""
+
+
+def ending(name: str):
+    """A node's `on_exit`: the launch shuts down, as ROS's own launch files do. A node that
+    failed (exit code not 0) makes it a launch error, so `ros2 launch` exits 1 too."""
+
+    def on_exit(event, context):
+        if event.returncode != 0:
+            raise NodeFailed(f"{name} failed (exit code {event.returncode}): ending the launch")
+        from launch.actions import LogInfo, Shutdown
+
+        return [LogInfo(msg=f"{name} ended: ending the launch"), Shutdown(reason=f"{name} ended")]
+
+    return on_exit
+
+
+def require_package(package: str, wanted_by: str) -> None:
+    """Raise a one-line error, before any node starts, when `package` is not installed."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        get_package_prefix(package)
+    except PackageNotFoundError:
+        raise RuntimeError(
+            f"{wanted_by} needs the ROS package '{package}', which is not installed "
+            f"(install ros-jazzy-{package.replace('_', '-')}, or leave {wanted_by} out): "
+            "nothing was started"
+        ) from None
