@@ -227,7 +227,7 @@ def main() -> int:
     try:
         with fanout.Fanout(args.jobs, args.address, cpus_per_piece=2) as fan:
             results = fan.map(train_seed, pieces, names=[f"seed {s}" for s in args.seeds])
-    except fanout.TaskFailed as err:
+    except fanout.FanoutError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 

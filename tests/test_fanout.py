@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 
 import pytest
 from scripts import load_script
@@ -42,6 +43,24 @@ def test_one_job_without_an_address_needs_no_ray(monkeypatch):
     assert fanout.Fanout(2).uses_ray
     monkeypatch.setenv("RAY_ADDRESS", "10.0.0.1:6379")
     assert fanout.Fanout(1).address == "10.0.0.1:6379"
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_no_ray_head_at_the_address_is_one_line_naming_it_and_what_to_check(capsys):
+    address = f"127.0.0.1:{free_port()}"
+    args = ["evaluate", "--policy", "td3", "--model", "nominal", "--episodes", "4"]
+    assert cli.main([*args, "--address", address]) == 1
+    err = capsys.readouterr().err
+    (line,) = [line for line in err.splitlines() if line.startswith("error:")]
+    assert f"no Ray head answers at {address}" in line and "RAY_AUTH_MODE=token" in line
+    assert "interface address" in line and "Traceback" not in err
+    with pytest.raises(fanout.ClusterUnreachable, match="HOST:PORT"):
+        fanout.reach_head("head-without-port")
 
 
 def test_what_cannot_split_into_pieces_says_why():

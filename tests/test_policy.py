@@ -145,3 +145,15 @@ def test_the_demo_runs_the_hardcore_model_on_hardcore_terrain_unless_told(argv, 
     from walker_ros.cli.demo import chosen_model
 
     assert chosen_model(demo_arguments(argv)) == model
+
+
+def test_an_unknown_policy_or_model_name_says_which_exist(tmp_path):
+    from walker_ros.deployment.policies import load_act
+    from walker_ros.errors import ModelError
+
+    with pytest.raises(ValueError, match="unknown policy 'ga': choose from td3, qlearning, mc"):
+        load_act("ga")
+    with pytest.raises(ModelError, match=r"shipped td3 models: robust, nominal, hardcore\)"):
+        load_act("td3", "robustt")
+    with pytest.raises(ModelError, match=r"shipped qlearning models: nominal\)"):
+        load_act("qlearning", str(tmp_path / "none.npz"))

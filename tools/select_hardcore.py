@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with fanout.Fanout(args.jobs, args.address) as fan:
             rows = fan.map(score, pieces, scored, [p.name for p in paths], in_order=True)
-    except fanout.TaskFailed as err:
+    except fanout.FanoutError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
     choice = best(rows)

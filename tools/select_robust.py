@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with fanout.Fanout(args.jobs, args.address) as fan:
             fan.map(run_row, pieces, scored, names, in_order=True)
-    except fanout.TaskFailed as err:
+    except fanout.FanoutError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
     best = choose(scores)

@@ -7,7 +7,7 @@ import importlib
 import sys
 
 from walker_ros.errors import ModelError
-from walker_ros.evaluation.fanout import TaskFailed
+from walker_ros.evaluation.fanout import FanoutError
 from walker_ros.executables import EXECUTABLES
 from walker_ros.nodes import entry
 
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     except ModelError as err:  # a missing, corrupt or mismatched model or checkpoint file
         print(f"error: {err}", file=sys.stderr)
         return 2
-    except TaskFailed as err:  # a piece of a fanned-out run (a Ray task) failed where it ran
+    except FanoutError as err:  # no cluster at --address, or a piece (a Ray task) failed
         print(f"error: {err}", file=sys.stderr)
         return 1
 

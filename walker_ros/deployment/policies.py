@@ -19,8 +19,11 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
     A `.onnx` file runs with onnxruntime whatever the learner (`onnx`: such a file, required);
     `random` takes no model.
 
-    Raises walker_ros.errors.ModelError for a missing, corrupt or mismatched file.
+    Raises ValueError for an unknown policy and walker_ros.errors.ModelError for a missing,
+    corrupt or mismatched file; each message names what exists.
     """
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r}: choose from {', '.join(POLICIES)}")
     if policy == "random":
         if model:
             raise ModelError(
@@ -54,6 +57,4 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
 
     if policy == "qlearning":
         return QLearning.load(path).act
-    if policy == "mc":
-        return MonteCarlo.load(path).act
-    raise ValueError(f"unknown policy {policy!r}; choose from {POLICIES}")
+    return MonteCarlo.load(path).act

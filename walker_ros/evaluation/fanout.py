@@ -21,8 +21,38 @@ from typing import Any
 LOCAL_RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
 
 
-class TaskFailed(Exception):
+CONNECT_TIMEOUT = 5.0  # s to reach a cluster's head before Ray's own minutes of retries
+
+
+class FanoutError(Exception):
+    """A fanned-out run could not go on; its one line is what the user sees."""
+
+
+class TaskFailed(FanoutError):
     """A piece failed where it ran; the message names the piece, the node and the cause."""
+
+
+class ClusterUnreachable(FanoutError):
+    """No Ray head answers at the address given; the message says what to check."""
+
+
+def reach_head(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Raise ClusterUnreachable unless something listens at the head's HOST:PORT (`auto`,
+    Ray's own lookup of a local cluster, is left to Ray)."""
+    if address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise ClusterUnreachable(f"--address {address}: give the Ray head's HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise ClusterUnreachable(
+            f"no Ray head answers at {address} ({err.strerror or err}): check that "
+            f"`ray start --head --port {port}` runs there, that {host} is the head's own "
+            "interface address (the one `ray start` printed), and that RAY_AUTH_MODE=token "
+            "is set here as on the head"
+        ) from None
 
 
 def add_arguments(parser: argparse.ArgumentParser, pieces: str, jobs: int | None = None) -> None:
@@ -106,17 +136,24 @@ class Fanout:
         if ray.is_initialized():  # a caller's own Ray (a notebook, a test): use it as it is
             return
         if self.address:
+            reach_head(self.address)
             options = {"address": self.address}
         else:  # a Ray of its own, even where `ray start` left a cluster's address behind
             options = {"address": "local", "num_cpus": self.jobs * self.cpus_per_piece}
         # Token authentication is on; its notice at start-up says so on every run.
         logging.getLogger("ray._private.authentication").setLevel(logging.ERROR)
-        ray.init(
-            **options,
-            include_dashboard=False,
-            logging_level=logging.WARNING,
-            log_to_driver=True,
-        )
+        try:
+            ray.init(
+                **options,
+                include_dashboard=False,
+                logging_level=logging.WARNING,
+                log_to_driver=True,
+            )
+        except ConnectionError as err:  # a head that listens but will not take this driver
+            raise ClusterUnreachable(
+                f"the Ray head at {self.address} refused this run ({str(err).splitlines()[0]}): "
+                "check that RAY_AUTH_MODE=token and the head's token are set here too"
+            ) from None
         self._started = True
 
     def map(

@@ -243,6 +243,10 @@ class TrainerNode(Node):
         from walker_ros.learning.td3 import TD3Config
         from walker_ros.learning.training import TrainConfig, train_td3
 
+        try:
+            init_policy = model_path("td3", self.init_policy) if self.init_policy else None
+        except ModelError as err:  # neither a file nor a shipped name
+            raise StartupError(str(err)) from None
         cfg = TrainConfig(
             total_steps=self.total_steps,
             seed=self.seed,
@@ -255,7 +259,7 @@ class TrainerNode(Node):
             hardcore=self.hardcore,
             dataset=self.dataset or None,
             offline_updates=self.offline_updates,
-            init_policy=str(model_path("td3", self.init_policy)) if self.init_policy else None,
+            init_policy=str(init_policy) if init_policy else None,
             conditions={n: str(s) for n, s in self.conditions.spans.items()},
             curriculum_steps=self.curriculum_steps,
             precision=self.precision,

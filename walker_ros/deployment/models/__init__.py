@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+from walker_ros.errors import ModelError
+
 MODELS_DIR = Path(__file__).resolve().parent
 # Per policy, the shipped models by name, the default first: TD3's robust model is better on
 # every row of the robustness suite, nominal included (docs/models.md).
@@ -14,13 +16,25 @@ SHIPPED = {
 
 def default_model(policy: str) -> Path:
     """Where the shipped default model of `policy` lives (td3: the robust one)."""
+    if policy not in SHIPPED:
+        raise ModelError(
+            f"no shipped model for the {policy} policy: the shipped models are for "
+            f"{', '.join(SHIPPED)}"
+        )
     return MODELS_DIR / next(iter(SHIPPED[policy].values()))
 
 
 def model_path(policy: str, model: str | Path | None = None) -> Path:
     """A model file: `model` itself, the shipped model it names (td3: 'robust', 'nominal'),
-    or the shipped default when empty."""
+    or the shipped default when empty. ModelError for a name that is neither a file nor
+    shipped, naming the shipped ones."""
     if not model:
         return default_model(policy)
     named = SHIPPED.get(policy, {}).get(str(model))
-    return MODELS_DIR / named if named else Path(model)
+    if named:
+        return MODELS_DIR / named
+    path = Path(model)
+    if not path.exists():
+        shipped = ", ".join(SHIPPED.get(policy, {})) or "none"
+        raise ModelError(f"{model}: model file not found (shipped {policy} models: {shipped})")
+    return path
