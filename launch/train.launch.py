@@ -36,7 +36,7 @@ def sims_and_trainer(context):
             executable="sim",
             namespace=namespace,
             parameters=[params_file, shared, {"seed": seed + i}],  # a terrain sequence of its own
-            remappings=[("/tf", "tf")],
+            remappings=[("/tf", "tf"), ("/tf_static", "tf_static")],
             output="screen",
             additional_env=NODE_ENV,
             on_exit=ending(f"{namespace}/sim"),

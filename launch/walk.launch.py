@@ -64,7 +64,7 @@ def nodes(context):
     audience = {"wait_for_subscribers": ["recorder"]} if record else {}
     policy = LaunchConfiguration("policy").perform(context)
     # In a namespace the walker's TF goes there too: several walkers share frame names.
-    tf = [("/tf", "tf")] if namespace else []
+    tf = [("/tf", "tf"), ("/tf_static", "tf_static")] if namespace else []
     common = dict(
         package="walker_ros",
         namespace=namespace,

@@ -146,12 +146,13 @@ def test_stamp_sync_bundles_one_stamp_and_drops_older_ones():
 @pytest.mark.parametrize("joints", [True, False])
 @pytest.mark.parametrize("camera", [False, True])
 def test_tf_bytes_decode_to_the_robot_model_transforms(joints, camera):
-    """rclpy decodes TfEncoder's bytes to the TFMessage of robot_model.transforms, as long."""
+    """rclpy decodes TfEncoder's bytes to the TFMessage of robot_model.transforms less the
+    fixed ones (on /tf_static), as long."""
     encoder = cdr.TfEncoder(joints, camera)
     for n, state in enumerate(states(episodes=1)):
         t = contract.stamp(n + 999)
         expected = TFMessage()
-        for tf in robot_model.transforms(state, joints, camera):
+        for tf in robot_model.transforms(state, joints, camera, fixed=False):
             msg = TransformStamped(child_frame_id=tf.child)
             msg.header.stamp, msg.header.frame_id = t, tf.parent
             v, q = msg.transform.translation, msg.transform.rotation

@@ -302,9 +302,9 @@ def test_an_existing_output_fails_the_executable_in_one_line(tmp_path):
     ]
 
 
-def test_tf_and_the_latched_robot_description_are_recorded_by_default(ros, tmp_path):
-    """/tf every step, and the URDF although the sim published it before the recorder
-    existed (transient local, as the sim offers it)."""
+def test_tf_and_the_latched_topics_are_recorded_by_default(ros, tmp_path):
+    """/tf every step, and the URDF and /tf_static although the sim published them before the
+    recorder existed (transient local, as the sim offers them)."""
     sim = ros.add(SimNode, parameter_overrides=[Parameter("mode", value="lockstep")])
     ros.add(PolicyNode, "random_policy", policy_act("random"))
     assert ros.spin_until(lambda: sim.physics_steps > 20)
@@ -319,6 +319,10 @@ def test_tf_and_the_latched_robot_description_are_recorded_by_default(ros, tmp_p
         assert latched.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
         (urdf,) = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([latched])]
         assert urdf.data == robot_model.urdf()
+        fixed = by_topic["/tf_static"]
+        assert fixed.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
+        (feet,) = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([fixed])]
+        assert [t.child_frame_id for t in feet.transforms] == list(contract.FOOT_FRAMES)
         messages = {}
         for topic in ("/tf", "/joint_states"):
             connection = by_topic[topic]
@@ -331,4 +335,4 @@ def test_tf_and_the_latched_robot_description_are_recorded_by_default(ros, tmp_p
     joint_stamps = {contract.stamp_ns(m.header.stamp) for m in messages["/joint_states"]}
     assert len(tf_stamps) > 150 and set(tf_stamps[-100:]) <= joint_stamps
     frames = {t.child_frame_id for t in messages["/tf"][-1].transforms}
-    assert {contract.HULL_FRAME, *contract.FOOT_FRAMES} <= frames
+    assert contract.HULL_FRAME in frames and not set(contract.FOOT_FRAMES) & frames

@@ -1,5 +1,5 @@
-"""The sim's /tf and robot_description over ROS: a complete tree every step of an episode,
-consistent with joint_states and the markers."""
+"""The sim's /tf, /tf_static and robot_description over ROS: a complete tree every step of an
+episode, consistent with joint_states and the markers; the fixed frames latched once."""
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,17 +23,23 @@ HEADED += [(Range, topic) for topic in contract.CONTACTS]
 
 
 class TfListener(Node):
-    """Keeps /tf, joint_states, markers and episodes by stamp, and every frame id it sees."""
+    """Keeps /tf, joint_states, markers and episodes by stamp, /tf_static, and every frame id
+    it sees."""
 
     def __init__(self, **kwargs):
         super().__init__("tf_listener", **kwargs)
         self.tf: dict[int, dict[str, tuple]] = {}  # stamp -> child -> (parent, T, q)
+        self.static: dict[str, tuple] = {}  # child -> (parent, T, q)
+        self.static_messages = 0
         self.joints: dict[int, tuple[float, ...]] = {}
         self.markers: dict[int, MarkerArray] = {}
         self.episodes: list[tuple[int, contract.EpisodeSummary]] = []
         self.frame_ids: set[str] = set()
         qos = contract.STEP_QOS
         self.create_subscription(TFMessage, contract.TF, self.on_tf, qos)
+        self.create_subscription(
+            TFMessage, contract.TF_STATIC, self.on_tf_static, contract.DESCRIPTION_QOS
+        )
         self.create_subscription(JointState, contract.JOINT_STATES, self.on_joints, qos)
         self.create_subscription(DiagnosticArray, contract.EPISODE, self.on_episode, qos)
         self.create_subscription(MarkerArray, contract.MARKERS, self.on_markers, qos)
@@ -44,9 +50,16 @@ class TfListener(Node):
 
     def on_tf(self, msg: TFMessage) -> None:
         for tf in msg.transforms:
-            v, q = tf.transform.translation, tf.transform.rotation
             stamp = self.tf.setdefault(contract.stamp_ns(tf.header.stamp), {})
-            stamp[tf.child_frame_id] = (tf.header.frame_id, (v.x, v.y, v.z), (q.x, q.y, q.z, q.w))
+            stamp[tf.child_frame_id] = edge(tf)
+
+    def on_tf_static(self, msg: TFMessage) -> None:
+        self.static_messages += 1
+        self.static.update({tf.child_frame_id: edge(tf) for tf in msg.transforms})
+
+    def tree(self, stamp: int) -> dict[str, tuple]:
+        """The whole tree at `stamp`, as tf2 joins /tf and /tf_static."""
+        return {**self.static, **self.tf[stamp]}
 
     def on_joints(self, msg: JointState) -> None:
         assert tuple(msg.name) == contract.JOINT_NAMES
@@ -59,6 +72,11 @@ class TfListener(Node):
         for m in msg.markers:
             self.frame_ids.add(m.header.frame_id)
         self.markers[contract.stamp_ns(msg.markers[0].header.stamp)] = msg
+
+
+def edge(tf) -> tuple:
+    v, q = tf.transform.translation, tf.transform.rotation
+    return (tf.header.frame_id, (v.x, v.y, v.z), (q.x, q.y, q.z, q.w))
 
 
 def pose_in_odom(tree: dict[str, tuple], frame: str) -> tuple[np.ndarray, np.ndarray]:
@@ -103,9 +121,13 @@ def test_tf_tree_is_complete_and_consistent_for_a_whole_episode(ros):
     frames = listener.frame_ids - {""}
     assert {contract.HULL_FRAME, contract.WORLD_FRAME, contract.LIDAR_FRAME} <= frames
     assert set(contract.FOOT_FRAMES) <= frames
+    assert listener.static_messages == 1
+    for shin, foot in zip(contract.SHIN_FRAMES, contract.FOOT_FRAMES):
+        assert listener.static[foot] == (shin, (0.0, 0.0, -robot_model.LEG_H), (0, 0, 0, 1))
     with_markers = 0
     for t in stamps:
-        tree = listener.tf[t]
+        assert not set(contract.FOOT_FRAMES) & set(listener.tf[t])  # only on /tf_static
+        tree = listener.tree(t)
         for frame in frames:
             pose_in_odom(tree, frame)  # connected
         for leg, (thigh, shin, _) in enumerate(robot_model.LEGS):
@@ -152,8 +174,8 @@ def test_a_sim_waiting_for_its_first_command_shows_the_standing_walker_to_late_v
     sim = ros.add(SimNode, parameter_overrides=params)
     listener = ros.add(TfListener)  # after the first step was published
     first = contract.stamp_ns(contract.stamp(1))
-    assert ros.spin_until(lambda: first in listener.tf, timeout=20)
-    _, pos = pose_in_odom(listener.tf[first], contract.FOOT_FRAMES[0])
+    assert ros.spin_until(lambda: first in listener.tf and listener.static, timeout=20)
+    _, pos = pose_in_odom(listener.tree(first), contract.FOOT_FRAMES[0])
     assert sim.physics_steps == 1 and np.all(np.isfinite(pos))
 
 
@@ -162,6 +184,7 @@ def test_without_joint_tf_the_sim_leaves_the_legs_to_robot_state_publisher(ros):
     ros.add(SimNode, parameter_overrides=lockstep(publish_joint_tf=False, camera_every=1000))
     ros.add(PolicyNode, "random_policy", policy_act("random"))
     assert ros.spin_until(lambda: len(listener.tf) > 10, timeout=30)
+    assert listener.static == {}  # its feet too: robot_state_publisher latches them
     for tree in listener.tf.values():
         assert {child: parent for child, (parent, _, _) in tree.items()} == {
             contract.HULL_FRAME: contract.WORLD_FRAME,

@@ -148,15 +148,16 @@ class StepEncoder:
 
 
 class TfEncoder:
-    """Packs `robot_model.transforms` of a step as a tf2_msgs/TFMessage: one struct, since the
-    frames (and so every string's length) are fixed once `joints` and `camera` are."""
+    """Packs `robot_model.transforms` of a step, less the fixed ones (on `/tf_static`), as a
+    tf2_msgs/TFMessage: one struct, since the frames (and so every string's length) are fixed
+    once `joints` and `camera` are."""
 
     def __init__(self, joints: bool = True, camera: bool = False) -> None:
         self.joints, self.camera = joints, camera
         layout = _Layout()
         layout.add("I")  # the transforms' count
         self.heads = []  # what to pack after each stamp: the frame id, the child frame id
-        for parent, child in robot_model.frames(joints, camera):
+        for parent, child in robot_model.frames(joints, camera, fixed=False):
             self.heads.append((*layout.header(parent), *layout.string(child)))
             layout.add("d", 7)  # translation, rotation
         self.struct = struct.Struct(layout.format)
@@ -164,7 +165,8 @@ class TfEncoder:
     def encode(self, state: RobotState, t: Time) -> bytes:
         values: list = [ENCAPSULATION, len(self.heads)]
         sec, nanosec = t.sec, t.nanosec
-        for head, tf in zip(self.heads, robot_model.transforms(state, self.joints, self.camera)):
+        moving = robot_model.transforms(state, self.joints, self.camera, fixed=False)
+        for head, tf in zip(self.heads, moving):
             values += (sec, nanosec, *head, *tf.translation, *tf.rotation)
         return self.struct.pack(*values)
 

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TransformStamped, TwistStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, Imu, JointState, LaserScan, Range
@@ -42,6 +42,9 @@ CAMERA = "camera/image_raw"  # sensor_msgs/Image rgb8, sim parameter camera_ever
 # tf2_msgs/TFMessage every step. Absolute, where tf2 listens: a namespaced walker that shares
 # a domain with others remaps it (`/tf:=tf`, as launch/train.launch.py does).
 TF = "/tf"
+# The transforms that never change (each foot on its shin, a fixed URDF joint), latched once at
+# start-up as robot_state_publisher does; remapped with /tf.
+TF_STATIC = "/tf_static"
 ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String: the URDF (walker_ros.robot.robot_model)
 
 JOINT_NAMES = ("hip_1", "knee_1", "hip_2", "knee_2")
@@ -87,13 +90,15 @@ VISUAL_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-# robot_description is latched, as robot_state_publisher's: a late RViz still gets the URDF.
+# robot_description and /tf_static are latched, as robot_state_publisher's: a late RViz still
+# gets the URDF and the fixed frames.
 DESCRIPTION_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+LATCHED_TOPICS = (ROBOT_DESCRIPTION, TF_STATIC.lstrip("/"))  # by their last name: DESCRIPTION_QOS
 
 OUTCOMES = ("fell", "finished", "time_limit", "reset")  # reset: ended by the reset service
 
@@ -128,6 +133,7 @@ TOPIC_TYPES = {
     CAMERA: Image,
     TRAINER_PROGRESS: DiagnosticArray,
     TF: TFMessage,
+    TF_STATIC: TFMessage,
     ROBOT_DESCRIPTION: String,
 }
 
@@ -235,6 +241,19 @@ def fill_messages(msgs: SensorMessages, state: RobotState, t: Time) -> SensorMes
         contact.header.stamp = t
         contact.range = value
     return msgs
+
+
+def tf_message(edges, t: Time) -> TFMessage:
+    """A TFMessage of (parent, child, translation, rotation as x, y, z, w) edges, stamped `t`."""
+    msg = TFMessage()
+    for parent, child, translation, rotation in edges:
+        tf = TransformStamped(child_frame_id=child)
+        tf.header.frame_id, tf.header.stamp = parent, t
+        _set_xyz(tf.transform.translation, translation)
+        q = tf.transform.rotation
+        q.x, q.y, q.z, q.w = rotation
+        msg.transforms.append(tf)
+    return msg
 
 
 def to_messages(state: RobotState, t: Time) -> SensorMessages:

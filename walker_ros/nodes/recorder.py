@@ -143,9 +143,9 @@ class RecorderNode(Node):
     @staticmethod
     def known_qos(name: str) -> QoSProfile:
         """The contract's publishers are reliable: a reliable reader loses nothing. The
-        latched robot_description is read transient local, so a URDF published before the
-        recorder started is in the bag too."""
-        if name.rsplit("/", 1)[-1] == contract.ROBOT_DESCRIPTION:
+        latched robot_description and /tf_static are read transient local, so a URDF or fixed
+        frames published before the recorder started are in the bag too."""
+        if name.rsplit("/", 1)[-1] in contract.LATCHED_TOPICS:
             return contract.DESCRIPTION_QOS
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST,

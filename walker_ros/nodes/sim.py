@@ -96,13 +96,13 @@ class SimNode(Node):
             read_only=False,
             minimum=0,
         )
-        # false: /tf has odom -> base_link, lidar_link and camera only, and a
+        # false: /tf has odom -> base_link, lidar_link and camera only, /tf_static nothing, and a
         # robot_state_publisher computes the legs from robot_description and joint_states.
         self.publish_joint_tf = declare(
             self,
             "publish_joint_tf",
             True,
-            "/tf holds the legs too; false: leave them to a robot_state_publisher",
+            "/tf and /tf_static hold the legs too; false: leave them to a robot_state_publisher",
         )
         self.wait_for_command = declare(
             self,
@@ -132,6 +132,12 @@ class SimNode(Node):
             String, contract.ROBOT_DESCRIPTION, contract.DESCRIPTION_QOS
         )
         self.description_pub.publish(String(data=robot_model.urdf()))
+        if self.publish_joint_tf:  # else a robot_state_publisher latches the feet
+            self.tf_static_pub = self.create_publisher(
+                TFMessage, contract.TF_STATIC, contract.DESCRIPTION_QOS
+            )
+            fixed = robot_model.fixed_transforms()
+            self.tf_static_pub.publish(contract.tf_message(fixed, contract.stamp(0)))
         # Raw: the sim reads commands and packs the per-step messages as CDR (walker_ros.cdr).
         self.create_subscription(
             Float64MultiArray, contract.COMMANDS, self.on_command, contract.COMMAND_QOS, raw=True

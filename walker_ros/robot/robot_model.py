@@ -8,7 +8,8 @@ so every joint's axis is -y and a joint's angle is the env's `joint.angle` uncha
 The tree: `odom -> base_link` (the hull), `base_link -> leg_N_thigh` (hip_N, at the hip anchor),
 `leg_N_thigh -> leg_N_shin` (knee_N, at the knee), `leg_N_shin -> leg_N_foot` (fixed, the middle
 of the sole), `base_link -> lidar_link` (at the hull, turned back to gravity-aligned, so not a
-URDF joint) and `odom -> camera` (the env's side view, when it renders).
+URDF joint) and `odom -> camera` (the env's side view, when it renders). The feet never move
+on their shins: the sim latches them on `/tf_static` once, the rest goes on `/tf` every step.
 """
 
 from __future__ import annotations
@@ -84,26 +85,37 @@ def multiply(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, 
     )
 
 
-def frames(joints: bool = True, camera: bool = False) -> tuple[tuple[str, str], ...]:
+def frames(
+    joints: bool = True, camera: bool = False, fixed: bool = True
+) -> tuple[tuple[str, str], ...]:
     """(parent, child) of what `transforms` returns, in its order."""
     edges = [(contract.WORLD_FRAME, contract.HULL_FRAME)]
     if joints:
         for thigh, shin, foot in LEGS:
-            edges += [(contract.HULL_FRAME, thigh), (thigh, shin), (shin, foot)]
+            edges += [(contract.HULL_FRAME, thigh), (thigh, shin)]
+            edges += [(shin, foot)] if fixed else []
     edges.append((contract.HULL_FRAME, contract.LIDAR_FRAME))
     if camera:
         edges.append((contract.WORLD_FRAME, contract.CAMERA_FRAME))
     return tuple(edges)
 
 
-def transforms(state: RobotState, joints: bool = True, camera: bool = False) -> list[Transform]:
+def fixed_transforms() -> list[Transform]:
+    """The edges that never move (`/tf_static`): each foot, the middle of its sole."""
+    return [Transform(shin, foot, (0.0, 0.0, -LEG_H), _IDENTITY) for _, shin, foot in LEGS]
+
+
+def transforms(
+    state: RobotState, joints: bool = True, camera: bool = False, fixed: bool = True
+) -> list[Transform]:
     """The TF tree of one physics step. `joints=False` leaves out the leg links, which
-    robot_state_publisher computes from the URDF and joint_states."""
+    robot_state_publisher computes from the URDF and joint_states; `fixed=False` the edges
+    of `fixed_transforms` (what `/tf` carries)."""
     x, y = state.hull_position
     hull = pitch(state.hull_angle)
     out = [Transform(contract.WORLD_FRAME, contract.HULL_FRAME, (x, 0.0, y), hull)]
     if joints:
-        for leg, (thigh, shin, foot) in enumerate(LEGS):
+        for leg, (thigh, shin, _) in enumerate(LEGS):
             hip, knee = state.joint_angles[2 * leg], state.joint_angles[2 * leg + 1]
             out += [
                 Transform(
@@ -113,8 +125,8 @@ def transforms(state: RobotState, joints: bool = True, camera: bool = False) -> 
                     pitch(hip + HIP_REFERENCE[leg]),
                 ),
                 Transform(thigh, shin, (0.0, 0.0, -LEG_H), pitch(knee)),
-                Transform(shin, foot, (0.0, 0.0, -LEG_H), _IDENTITY),
             ]
+            out += [fixed_transforms()[leg]] if fixed else []
     lidar = multiply(pitch(-state.hull_angle), _LIDAR_IN_ODOM)  # undo the hull's pitch
     out.append(Transform(contract.HULL_FRAME, contract.LIDAR_FRAME, (0.0, 0.0, 0.0), lidar))
     if camera:
