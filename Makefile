@@ -30,11 +30,12 @@ $(TF2_MSGS): $(TF2_MSGS_SRC) requirements.txt requirements-dev.txt
 demo: $(STAMP)
 	$(BIN)/walker-ros demo
 
+# Both on every core (pytest-xdist); each worker has ROS domains of its own (walker_ros.testing).
 test: $(STAMP) lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto
 
 check: $(STAMP) lint
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n auto -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -57,8 +58,10 @@ test-under-load: $(STAMP)
 stress-stops: $(STAMP)
 	WALKER_ROS_STOPS=100 $(BIN)/python -m pytest -q -s tests/test_signals.py -k stops_within
 
+# Every bench in bench/, one after the other (about 35 minutes on 2 cores): the table of
+# figures, the CPU named, in runs/bench_report/table.md.
 bench: $(STAMP)
-	$(BIN)/python bench/lockstep.py
+	$(BIN)/python bench/report.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info

@@ -123,3 +123,18 @@ def test_the_example_executable_walks_the_sim(example_install, ros):
     finally:
         assert process.stop(signal.SIGINT) == 0, process.output()
     assert "Traceback" not in process.output()
+
+
+def test_each_xdist_worker_gets_ros_domains_of_its_own(monkeypatch):
+    from walker_ros import testing
+
+    monkeypatch.delenv("PYTEST_XDIST_WORKER", raising=False)
+    assert testing._domain_ids() == range(10, 96)
+    for workers in (2, 3, 16):
+        monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", str(workers))
+        shares = []
+        for index in range(workers):
+            monkeypatch.setenv("PYTEST_XDIST_WORKER", f"gw{index}")
+            shares.append(set(testing._domain_ids()))
+        assert all(shares) and set.union(*shares) <= set(range(10, 96))
+        assert sum(map(len, shares)) == len(set.union(*shares))  # none shared

@@ -7,7 +7,7 @@ import signal
 import time
 
 import pytest
-from processes import Process
+from processes import CpuWait, Process
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 
@@ -15,7 +15,8 @@ from walker_ros.testing import next_domain_id
 from walker_ros.testing.harness import RosHarness
 
 pytestmark = pytest.mark.slow
-ANSWER_DEADLINE = 1.0  # s for one get_parameters request while the trainer learns
+ANSWER_DEADLINE = 1.0  # s for one get_parameters request while the trainer learns, not
+# counting the time the trainer (or this test) waited for a CPU: a loaded machine's, not its
 FIRST_ANSWER_TIMEOUT = 30.0  # s for the first, which waits for the reply's discovery too
 
 
@@ -41,12 +42,13 @@ def test_a_learning_trainer_answers_get_parameters_within_a_second(tmp_path, sou
             assert ros.spin_until(first.done, timeout=FIRST_ANSWER_TIMEOUT), trainer.output()
             values = first.result().values
             assert (values[0].integer_value, values[1].string_value) == (500_000, source)
+            cpu_wait = CpuWait(trainer.proc.pid)
             for _ in range(5):
-                started = time.monotonic()
+                started, waited = time.monotonic(), cpu_wait.since_start()
                 answer = client.call_async(request)
-                assert ros.spin_until(answer.done, timeout=ANSWER_DEADLINE), (
-                    f"no answer in {time.monotonic() - started:.2f} s"
-                )
+                assert ros.spin_until(answer.done, timeout=FIRST_ANSWER_TIMEOUT)
+                own = time.monotonic() - started - (cpu_wait.since_start() - waited)
+                assert own < ANSWER_DEADLINE, f"answered in {own:.2f} s of its own"
                 time.sleep(0.2)
         assert trainer.proc.poll() is None, trainer.output()  # still learning all along
         assert trainer.stop(signal.SIGINT) == 0, trainer.output()

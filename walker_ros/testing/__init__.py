@@ -25,13 +25,28 @@ if TYPE_CHECKING:
     from walker_ros.nodes.sim import SimNode
     from walker_ros.testing.harness import RosHarness
 
-# Domains 10..99, moved along per test and per process so parallel runs do not meet.
-_domains = itertools.count(10 + (os.getpid() * 7) % 60)
+
+def _domain_ids() -> range:
+    """Domains 10..95 (96..99 are left to tests that need a fixed one); each pytest-xdist
+    worker (`pytest -n N`) gets a share of its own, so parallel workers never meet."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")  # gw0, gw1, ...
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if not worker.startswith("gw") or workers < 2:
+        return range(10, 96)
+    share = 86 // workers
+    first = 10 + int(worker[2:]) % workers * share
+    return range(first, first + share)
+
+
+# Moved along per test, from a per-process start, so runs beside each other rarely meet.
+_domain_range = _domain_ids()
+_domains = itertools.count(os.getpid() * 7)
 
 
 def next_domain_id() -> int:
-    """A ROS domain id for one test (10..99, cycling from a per-process start)."""
-    return 10 + (next(_domains) - 10) % 90
+    """A ROS domain id for one test (10..95, or this xdist worker's share, cycling from a
+    per-process start)."""
+    return _domain_range[next(_domains) % len(_domain_range)]
 
 
 def pytest_configure(config: pytest.Config) -> None:
