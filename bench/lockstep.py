@@ -30,7 +30,7 @@ from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import spin_for
 from walker_ros.robot.walker_env import WalkerSim, make_env
 
-DOMAIN_ID = 91
+DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "91"))  # the caller's, else one of its own
 
 
 def raw_gymnasium(seconds: float) -> float:

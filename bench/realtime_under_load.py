@@ -36,7 +36,7 @@ from walker_ros.evaluation.robustness import SUITE
 from walker_ros.learning.hardware import cpu_name
 from walker_ros.robot.perturbations import Conditions, PerturbedWalker
 
-DOMAIN_ID = 93
+DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "93"))  # the caller's, else one of its own
 WALKER_ROS = str(Path(sys.executable).with_name("walker-ros"))
 
 

@@ -30,7 +30,7 @@ from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import spin_for
 
-DOMAIN_ID = 92
+DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "92"))  # the caller's, else one of its own
 SENSORS = [contract.JOINT_STATES, contract.IMU, contract.TWIST, contract.SCAN, *contract.CONTACTS]
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from walker_ros.learning.hardware import cpu_name
 
 WALKER_ROS = Path(sys.executable).with_name("walker-ros")
-DOMAIN_ID = 92
+DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "92"))  # the caller's, else one of its own
 
 
 def walker_ros(*args: str) -> list[str]:

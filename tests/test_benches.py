@@ -11,10 +11,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from scripts import load_script
 
 from walker_ros.testing import next_domain_id
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
+SAMPLES = Path(__file__).resolve().parent / "data" / "bench_samples"  # their smoke outputs
 
 # bench: (tiny arguments, a line its report always has); time_to_solve exits 1 when the
 # median seed is not solved within the goal, as none can be in 300 steps.
@@ -40,11 +42,28 @@ SMOKE = {
         ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8", "--hardcore"],
         "in process, the suite's rows",
     ),
+    "report.py": (
+        ["--smoke", "--out", "{tmp}/report", "--only", "lockstep", "td3_speed"],
+        "| benchmark |",
+    ),
 }
 
 
 def test_every_bench_has_a_smoke_run():
     assert set(SMOKE) == {path.name for path in BENCH.glob("*.py")}
+
+
+def test_the_report_reads_every_bench():
+    """bench/report.py turns each bench's output into rows, and a cut one into what it holds."""
+    report = load_script("bench/report.py")
+    assert set(report.BENCHES) == {path.stem for path in BENCH.glob("*.py")} - {"report"}
+    for name in report.BENCHES:
+        sample = (SAMPLES / f"{name}.txt").read_text().splitlines()
+        rows = report.table_rows(name, "\n".join(sample))
+        assert rows and all(len(row) == 4 and row[1] != "no figure found" for row in rows), name
+        for end in range(len(sample)):
+            report.table_rows(name, "\n".join(sample[:end]))
+        assert report.table_rows(name, "") == [(f"`bench/{name}.py`", "no figure found", "", "")]
 
 
 @pytest.mark.slow
