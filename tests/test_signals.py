@@ -247,7 +247,7 @@ def stop_once(args: list[str], domain_id: int, cwd: Path, stop: Stop, rng: rando
 
 
 def executable_args(exe: str, tmp_path: Path, index: int, rng: random.Random) -> list[str]:
-    if exe == "sim":  # the realtime x2, or lockstep as fast as the partner answers
+    if exe == "sim":  # realtime x2, or lockstep as fast as the partner answers
         if rng.random() < 0.5:
             return ["sim", "--ros-args", "-p", "real_time_factor:=2.0"]
         return ["sim", "--ros-args", "-p", "mode:=lockstep"]
