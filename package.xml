@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>walker_ros</name>
-  <version>0.5.0</version>
+  <version>0.6.0</version>
   <description>Gymnasium's BipedalWalker as a simulated ROS 2 robot, with policy, trainer and recorder nodes.</description>
   <maintainer email="walker_ros@example.com">walker_ros developers</maintainer>
   <license>MIT</license>

@@ -10,7 +10,7 @@ EXECUTABLES = runpy.run_path(f"{PACKAGE}/executables.py")["EXECUTABLES"]
 
 setup(
     name=PACKAGE,
-    version="0.5.0",
+    version="0.6.0",
     packages=find_packages(exclude=["tests", "tests.*"]),
     package_data={PACKAGE: ["deployment/models/*.pt", "deployment/models/*.npz"]},
     data_files=[

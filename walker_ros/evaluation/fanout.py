@@ -150,6 +150,8 @@ class Fanout:
                 log_to_driver=True,
             )
         except ConnectionError as err:  # a head that listens but will not take this driver
+            if not self.address:
+                raise
             raise ClusterUnreachable(
                 f"the Ray head at {self.address} refused this run ({str(err).splitlines()[0]}): "
                 "check that RAY_AUTH_MODE=token and the head's token are set here too"
