@@ -50,7 +50,7 @@ def run_model(model: str, episodes: int, seed: int, rate: float, hardcore: bool)
     log = ["--log-level", "warn"]
     sim_args = ["-p", f"real_time_factor:={rate}", "-p", f"seed:={seed}", *log]
     sim_args += ["-p", f"hardcore:={str(hardcore).lower()}"]
-    policy_args = ["-p", f"model:={model}", *log] if model else log
+    policy_args = ["-p", f"model:={model}", *log]
     children = [
         subprocess.Popen([WALKER_ROS, "sim", "--ros-args", *sim_args], env=env),
         subprocess.Popen([WALKER_ROS, "td3_policy", "--ros-args", *policy_args], env=env),
@@ -130,14 +130,13 @@ def main() -> int:
     load = busy_processes(args.busy)
     try:
         for model in args.models:
-            name = "" if model == "nominal" else model  # "": the shipped default
-            episodes = run_model(name, args.episodes, args.seed, args.rate, args.hardcore)
+            episodes = run_model(model, args.episodes, args.seed, args.rate, args.hardcore)
             falls = sum(e.outcome == "fell" for e in episodes)
             n = max(len(episodes), 1)
             mean = sum(e.episode_return for e in episodes) / n
             runs = sum((Counter(e.late_runs) for e in episodes), Counter())
             steps = sum(e.steps for e in episodes)
-            lockstep = evaluate(load_act("td3", name or None), n, args.seed, args.hardcore)
+            lockstep = evaluate(load_act("td3", model), n, args.seed, args.hardcore)
             print(
                 f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f} "
                 f"(lockstep in process: {lockstep.outcomes.count('fell')} fell, mean "

@@ -4,8 +4,10 @@ Runs each bench one after the other (two at once would disturb each other's timi
 each one's output in OUT/<bench>.txt and turns what it printed into rows: benchmark, figure,
 the baseline measured in the same run, their ratio. The full run is each bench's defaults but
 for a 5-minute soak, one time_to_solve seed, 10 episodes a model under load and recipe_speed in
-fp32 only (bf16 too where the CPU has it natively). --smoke runs every bench for seconds, to
-check the report, not to measure. Not a test.
+fp32 only (bf16 too where the CPU has it natively): 27 minutes on a 2-core AMD EPYC (AVX2).
+--only reruns some benches and takes the others' rows from the outputs kept in OUT (the table
+says which). --smoke runs every bench for seconds, to check the report, not to measure. Not a
+test.
 
 Usage: python bench/report.py [--smoke] [--out runs/bench_report] [--table FILE]
            [--only lockstep td3_speed ...]
@@ -361,16 +363,14 @@ def table_rows(name: str, text: str) -> list[Row]:
 
 
 def run(name: str, args: list[str], out: Path) -> subprocess.CompletedProcess:
-    """One bench, its output kept in out/<name>.txt."""
+    """One bench, in its own emptied folder out/<name>/."""
     work = out / name
     shutil.rmtree(work, ignore_errors=True)  # a training run there would resume
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", **os.environ}
     env["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
     command = [sys.executable, str(BENCH / f"{name}.py")]
     command += [arg.format(work=work) for arg in args]
-    result = subprocess.run(command, capture_output=True, text=True, env=env)
-    (out / f"{name}.txt").write_text(result.stdout)
-    return result
+    return subprocess.run(command, capture_output=True, text=True, env=env)
 
 
 def isa_flags() -> list[str]:
@@ -415,12 +415,22 @@ def main() -> int:
     parser.add_argument("--smoke", action="store_true", help="seconds-long runs: checks only")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_report"), help="outputs")
     parser.add_argument("--table", type=Path, default=None, help="the table (OUT/table.md)")
-    parser.add_argument("--only", nargs="+", choices=list(BENCHES), help="these benches only")
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        choices=list(BENCHES),
+        help="rerun these; the others' rows come from their outputs kept in OUT",
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    table, failed = [], []
+    measured = machine(args.smoke)  # before the benches: the commit they ran
+    table, failed, kept = [], [], []
     for name, bench in BENCHES.items():
+        output = args.out / f"{name}.txt"  # the last successful run's
         if args.only and name not in args.only:
+            if output.is_file():
+                table += table_rows(name, output.read_text())
+                kept.append(name)
             continue
         arguments = bench.smoke if args.smoke else bench.full
         start = time.monotonic()
@@ -428,12 +438,15 @@ def main() -> int:
         minutes = (time.monotonic() - start) / 60
         print(f"{name}: exit {result.returncode}, {minutes:.1f} min", file=sys.stderr, flush=True)
         if result.returncode in bench.results:
+            output.write_text(result.stdout)
             table += table_rows(name, result.stdout)
         else:
             failed.append(name)
             table.append((f"`bench/{name}.py`", f"failed (exit {result.returncode})", "", ""))
             print(result.stderr[-2000:], file=sys.stderr)  # the end of its errors
-    report = f"{machine(args.smoke)}\n\n{markdown(table)}\n"
+    if kept:
+        measured += f"; kept from an earlier run in {args.out}: {', '.join(kept)}"
+    report = f"{measured}\n\n{markdown(table)}\n"
     print(report, end="")
     table_path = args.table or args.out / "table.md"
     table_path.parent.mkdir(parents=True, exist_ok=True)
