@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
-from walker_ros.learning.hardware import cpu_name, native_bf16
+from walker_ros.learning.hardware import cpu_flags, cpu_name, native_bf16
 
 BENCH = Path(__file__).resolve().parent
 ISA_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16")
@@ -374,13 +374,7 @@ def run(name: str, args: list[str], out: Path) -> subprocess.CompletedProcess:
 
 
 def isa_flags() -> list[str]:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return []
-    present = next(
-        (ln.split(":")[1].split() for ln in text.splitlines() if ln.startswith("flags")), []
-    )
+    present = cpu_flags()
     return [flag for flag in ISA_FLAGS if flag in present]
 
 

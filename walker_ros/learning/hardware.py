@@ -31,9 +31,14 @@ def cpu_name() -> str:
     return _cpuinfo().get("model name") or platform.processor() or platform.machine()
 
 
+def cpu_flags() -> set[str]:
+    """The CPU's feature flags (/proc/cpuinfo; empty where there is none)."""
+    return set(_cpuinfo().get("flags", "").split())
+
+
 def native_bf16(flags: str | None = None) -> bool:
     """True when the CPU multiplies bf16 matrices natively (else autocast emulates it, slowly)."""
-    present = set((_cpuinfo().get("flags", "") if flags is None else flags).split())
+    present = cpu_flags() if flags is None else set(flags.split())
     return any(flag in present for flag in BF16_FLAGS)
 
 
