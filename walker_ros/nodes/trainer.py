@@ -16,6 +16,7 @@ from walker_ros.errors import ModelError
 from walker_ros.learning.collection import EnvSpec
 from walker_ros.learning.hardware import PRECISIONS, choose_device
 from walker_ros.learning.recipes import RECIPES
+from walker_ros.nodes import stopping
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
@@ -240,8 +241,9 @@ class TrainerNode(Node):
         return model
 
     def _train_td3(self, envs, out: Path, stopped: Callable[[], bool]) -> Path:
-        from walker_ros.learning.td3 import TD3Config
-        from walker_ros.learning.training import TrainConfig, train_td3
+        with stopping.deferred():  # a start-up signal inside torch's C++ import aborts it
+            from walker_ros.learning.td3 import TD3Config
+            from walker_ros.learning.training import TrainConfig, train_td3
 
         try:
             init_policy = model_path("td3", self.init_policy) if self.init_policy else None
