@@ -9,6 +9,7 @@ EXECUTABLES = {
     "td3_policy": "walker_ros.nodes.policy:td3_main",
     "qlearning_policy": "walker_ros.nodes.policy:qlearning_main",
     "mc_policy": "walker_ros.nodes.policy:mc_main",
+    "ga_policy": "walker_ros.nodes.policy:ga_main",
     "trainer": "walker_ros.nodes.trainer:main",
     "recorder": "walker_ros.nodes.recorder:main",
 }

@@ -118,6 +118,19 @@ class Fanout:
             ray_constants.ENABLE_RAY_CLUSTER = self._cluster_flag
             self._cluster_flag = None
 
+    def describe(self) -> str:
+        """Where the pieces run: in process, or the Ray cluster's live nodes and their CPUs."""
+        if not self.uses_ray:
+            return "in this process (no Ray)"
+        import ray
+
+        nodes = [n for n in ray.nodes() if n.get("Alive")]
+        listed = ", ".join(
+            f"{n['NodeManagerAddress']} ({int(n['Resources'].get('CPU', 0))} CPUs)" for n in nodes
+        )
+        where = f"the Ray cluster at {self.address}" if self.address else "a local Ray"
+        return f"on {where}: {len(nodes)} node{'s' * (len(nodes) != 1)}, {listed}"
+
     def _start_ray(self) -> None:
         import logging
 

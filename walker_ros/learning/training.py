@@ -3,7 +3,6 @@ checkpoints and resume. No ROS: the trainer node hands it a local env or one ove
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import sys
@@ -28,6 +27,7 @@ from walker_ros.learning.hardware import (
     device_name,
     precision_reason,
 )
+from walker_ros.learning.logs import CsvLog, read_csv
 from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
 from walker_ros.learning.worker import Worker
 from walker_ros.robot.command_history import CommandHistory, HistoryAct
@@ -101,24 +101,6 @@ class TrainConfig:
     """Episodes of the check that confirms target_return."""
     target_seed: int = 2_000_000
     """First seed of the confirming check (apart from the training and evaluation seeds)."""
-
-
-class _CsvLog:
-    """Append-only CSV that survives restarts (header written once)."""
-
-    def __init__(self, path: Path, fields: tuple[str, ...]):
-        new = not path.exists()
-        self.file = path.open("a", newline="")
-        self.writer = csv.DictWriter(self.file, fieldnames=fields, extrasaction="ignore")
-        if new:
-            self.writer.writeheader()
-
-    def write(self, row: dict) -> None:
-        self.writer.writerow(row)
-        self.file.flush()
-
-    def close(self) -> None:
-        self.file.close()
 
 
 def load_dataset(agent: TD3, path: str | Path, fall_reward: float | None = None) -> int:
@@ -251,9 +233,9 @@ class _TD3Run:
         log(f"updates {reason}")
         self.precision = precision
         self._write_config()
-        self.episodes_log = _CsvLog(self.out / "episodes.csv", EPISODE_FIELDS)
-        self.evals_log = _CsvLog(self.out / "evals.csv", EVAL_FIELDS)
-        evals = _read_csv(self.out / "evals.csv")
+        self.episodes_log = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS)
+        self.evals_log = CsvLog(self.out / "evals.csv", EVAL_FIELDS)
+        evals = read_csv(self.out / "evals.csv")
         self.best_mean = max((float(r["mean"]) for r in evals), default=-np.inf)
         self.start_time, self.start_step = time.perf_counter(), self.step
         exploration = Exploration(
@@ -510,7 +492,7 @@ def train_tabular(
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    episodes_log = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
+    episodes_log = CsvLog(out / "episodes.csv", EPISODE_FIELDS)
     run_steps, start = 0, time.perf_counter()
 
     def log_episode(info: dict) -> None:
@@ -556,10 +538,3 @@ def train_tabular(
     model = out / "model.npz"
     agent.save(model)
     return model
-
-
-def _read_csv(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Callable
 from functools import partial
@@ -23,7 +24,7 @@ from walker_ros.nodes.spin import StartupError, run
 from walker_ros.robot.command_history import HistoryObservation
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 
-ALGORITHMS = ("td3", "qlearning", "mc")
+ALGORITHMS = ("td3", "qlearning", "mc", "ga")
 SOURCES = ("local", "ros")
 
 
@@ -173,6 +174,7 @@ class TrainerNode(Node):
             "env steps over which perturb.* widen from nominal (terrain_difficulty: rises to 1)",
             minimum=0,
         )
+        self._declare_ga(declare_)
         # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
         self.conditions = declare_conditions(self)
         self.progress = self.create_publisher(
@@ -182,16 +184,84 @@ class TrainerNode(Node):
             f"trainer ready: {self.algorithm} from {self.source} into {self.output}"
         )
 
+    def _declare_ga(self, declare_) -> None:
+        """The ga.* parameters (EvolutionConfig's defaults), jobs and address."""
+        from walker_ros.learning.evolution import METHODS, EvolutionConfig
+
+        recipe = EvolutionConfig()
+        self.ga = {
+            "method": declare_(
+                "ga.method",
+                recipe.method,
+                "ga (elitism and mutation, the paper's: the shipped model's) or es (OpenAI-ES)",
+                choices=METHODS,
+            ),
+            "population": declare_(
+                "ga.population", recipe.population, "candidates per generation", minimum=2
+            ),
+            "generations": declare_(
+                "ga.generations", recipe.generations, "generations in all", minimum=0
+            ),
+            "episodes": declare_(
+                "ga.episodes",
+                recipe.episodes,
+                "episodes each candidate plays per generation (its fitness: their mean)",
+                minimum=1,
+            ),
+            "sigma": declare_(
+                "ga.mutation_scale",
+                recipe.sigma,
+                "standard deviation of the weight mutations (es: perturbations)",
+                minimum=0.0,
+            ),
+            "elite": declare_(
+                "ga.elite", recipe.elite, "method ga: the fittest, kept as parents", minimum=1
+            ),
+            "learning_rate": declare_(
+                "ga.learning_rate", recipe.learning_rate, "method es: Adam's step", minimum=0.0
+            ),
+            "stall_steps": declare_(
+                "ga.stall_steps",
+                recipe.stall_steps,
+                "a fitness episode ends after this many steps without progress (0: never)",
+                minimum=0,
+            ),
+            "fall_reward": declare_(
+                "ga.fall_reward",
+                FALL_REWARD if recipe.fall_reward is None else recipe.fall_reward,
+                "fitness-only reward for a fall (-100: the env's own)",
+            ),
+            "hidden": declare_(
+                "ga.hidden", list(recipe.hidden), "hidden layer widths of the tanh network"
+            ),
+            "eval_interval": declare_(
+                "ga.eval_interval",
+                recipe.eval_interval,
+                "generations between evaluations (eval_episodes each); 0: none",
+                minimum=0,
+            ),
+        }
+        self.jobs = declare_(
+            "jobs",
+            min(2, os.cpu_count() or 1),
+            "ga: candidates played at once on a local Ray (1: in this process, no Ray)",
+            minimum=1,
+        )
+        self.address = declare_(
+            "address", "", "ga: a Ray cluster's head HOST:PORT (default: $RAY_ADDRESS)"
+        )
+
     def publish_progress(self, row: dict) -> None:
         status = DiagnosticStatus(name="trainer", message=self.algorithm)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in row.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.progress.publish(msg)
-        self.get_logger().info(
-            f"episode {row['episode']}: return {row['return']:.1f} ({row.get('outcome', '')})",
-            throttle_duration_sec=10.0,
-        )
+        if "generation" in row:
+            line = f"generation {row['generation']}: best {row['best']:.1f}, mean {row['mean']:.1f}"
+        else:
+            line = f"episode {row['episode']}: return {row['return']:.1f} ({row['outcome']})"
+        self.get_logger().info(line, throttle_duration_sec=10.0)
 
     def env_spec(self) -> EnvSpec:
         spans = {name: str(span) for name, span in self.conditions.spans.items()}
@@ -222,6 +292,8 @@ class TrainerNode(Node):
     def train(self, stopped: Callable[[], bool]) -> Path:
         """Train, then copy the model to OUTPUT/model.pt (td3) or OUTPUT/model.npz."""
         out = Path(self.output)
+        if self.algorithm == "ga":
+            return self._train_ga(out, stopped)
         if self.algorithm == "td3" and self.source == "local":  # the env is built where it runs
             model = self._train_td3(self.env_spec(), out, stopped)
         else:
@@ -290,6 +362,38 @@ class TrainerNode(Node):
         model = out / "model.pt"
         # The confirmed snapshot, else the best evaluated one, else the last.
         for chosen in (out / "solved.pt", out / "best.pt", out / "final.pt"):
+            if chosen.exists():
+                shutil.copyfile(chosen, model)
+                break
+        return model
+
+    def _train_ga(self, out: Path, stopped: Callable[[], bool]) -> Path:
+        """Neuroevolution with its fitness fanned out (in process, a local Ray or a cluster);
+        OUTPUT/model.npz is the best evaluated network, else the last."""
+        from walker_ros.evaluation.fanout import Fanout, FanoutError
+        from walker_ros.learning.evolution import EvolutionConfig, train_evolution
+
+        if self.source != "local":
+            raise StartupError("ga plays its candidates in its own envs or Ray tasks: source local")
+        ga = dict(self.ga)
+        fall_reward = ga.pop("fall_reward")
+        config = EvolutionConfig(
+            **ga | {"hidden": tuple(ga["hidden"])},
+            seed=self.seed,
+            hardcore=self.hardcore,
+            conditions={n: str(s) for n, s in self.conditions.spans.items()},
+            fall_reward=None if fall_reward == FALL_REWARD else fall_reward,
+            eval_episodes=self.eval_episodes,
+        )
+        log = self.get_logger().info
+        try:
+            with Fanout(self.jobs, self.address or None) as fan:
+                log(f"fitness {fan.describe()}")
+                train_evolution(config, out, fan, log, self.publish_progress, stopped)
+        except (ValueError, ModelError, FanoutError) as err:
+            raise StartupError(str(err)) from None
+        model = out / "model.npz"
+        for chosen in (out / "best.npz", out / "final.npz"):
             if chosen.exists():
                 shutil.copyfile(chosen, model)
                 break

@@ -1,0 +1,475 @@
+"""Neuroevolution of a small tanh network: the seed paper's genetic algorithm and an ES beside it.
+
+`ga` is the paper's proposal: a population of networks, the fittest kept as they are (the
+elite), the rest of the next generation made by mutating an elite's weights and biases with
+Gaussian noise (Such et al., "Deep Neuroevolution", 2017). `es` is OpenAI-ES (Salimans et al.,
+2017): mirrored Gaussian perturbations of one network, centred-rank fitness, Adam on the
+estimated gradient; the network it ships is that centre.
+
+Every candidate of a generation plays the same episodes (common terrain seeds, drawn from the
+seed and the generation), so a generation is a pure function of the state before it: the
+population comes out bit for bit the same whoever evaluates it (in process or as Ray tasks),
+and a run resumed from its checkpoint equals one that never stopped. No ROS, no torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from walker_ros.errors import ModelError
+from walker_ros.learning.collection import EnvSpec
+from walker_ros.robot.walker_env import FALL_REWARD
+
+METHODS = ("ga", "es")
+FORMAT = "walker_ros.evolved/1"  # the deployed file's kind, checked on load
+
+
+@dataclass
+class EvolutionConfig:
+    """One neuroevolution run; the defaults are the shipped model's recipe (docs/models.md)."""
+
+    method: str = "ga"
+    """'ga': elitist truncation selection and mutation; 'es': OpenAI-ES (see the module)."""
+    population: int = 64
+    """Candidates per generation (es: an even number, mirrored pairs)."""
+    generations: int = 1000
+    """Generations in all (a resumed run counts those it already did)."""
+    episodes: int = 1
+    """Episodes each candidate plays per generation; its fitness is their mean return."""
+    sigma: float = 0.05
+    """Standard deviation of the mutations (ga) or perturbations (es)."""
+    elite: int = 8
+    """ga: the fittest kept unchanged and used as the parents of the rest."""
+    learning_rate: float = 0.03
+    """es: Adam's step size on the centre."""
+    weight_decay: float = 0.005
+    """es: L2 pull of the centre towards zero, as OpenAI-ES."""
+    hidden: tuple[int, ...] = (40, 40)
+    """Hidden layer widths of the tanh network (Ha's BipedalWalker net: 40, 40)."""
+    seed: int = 0
+    """Seeds the first network, the mutations and every generation's terrain."""
+    hardcore: bool = False
+    conditions: dict[str, str] = field(default_factory=dict)
+    """Real-robot conditions every fitness episode runs under (walker_ros.robot.perturbations)."""
+    fall_reward: float | None = None
+    """Fitness-only reward for a fall instead of the env's -100 (None keeps -100)."""
+    stall_steps: int = 150
+    """A fitness episode ends when the hull has not gained STALL_DISTANCE on its furthest
+    position for this many steps (a robot standing still teaches nothing); 0: never."""
+    eval_interval: int = 10
+    """Generations between evaluations of the network the run would ship (0: none)."""
+    eval_episodes: int = 10
+    eval_seed: int = 1_000_000
+
+
+class TanhNet:
+    """obs -> tanh layers -> tanh action, its weights and biases one flat float32 vector."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...]):
+        self.sizes = (obs_dim, *hidden, act_dim)
+        self.shapes = [(n_in, n_out) for n_in, n_out in zip(self.sizes, self.sizes[1:])]
+        self.size = sum(n_in * n_out + n_out for n_in, n_out in self.shapes)
+
+    def initial(self, rng: np.random.Generator) -> np.ndarray:
+        """Glorot-uniform weights, zero biases."""
+        parts = []
+        for n_in, n_out in self.shapes:
+            limit = np.sqrt(6.0 / (n_in + n_out))
+            parts += [rng.uniform(-limit, limit, n_in * n_out), np.zeros(n_out)]
+        return np.concatenate(parts).astype(np.float32)
+
+    def layers(self, params: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        out, start = [], 0
+        for n_in, n_out in self.shapes:
+            weight = params[start : start + n_in * n_out].reshape(n_in, n_out)
+            start += n_in * n_out
+            out.append((weight, params[start : start + n_out]))
+            start += n_out
+        return out
+
+
+class EvolvedPolicy:
+    """The deployed act: `policy(obs) -> action` for one network's parameters."""
+
+    def __init__(self, net: TanhNet, params: np.ndarray):
+        if params.shape != (net.size,):
+            raise ValueError(f"{params.shape[0]} parameters, the network has {net.size}")
+        self.net = net
+        self.params = np.asarray(params, dtype=np.float32)
+        self._layers = net.layers(self.params)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        for weight, bias in self._layers:
+            x = np.tanh(x @ weight + bias)
+        return x
+
+    def __reduce__(self):  # picklable for the evaluator and Ray without its views
+        return EvolvedPolicy, (self.net, self.params)
+
+    def save(self, path: str | Path, **record) -> None:
+        """An npz with the layout, the parameters and `record` (JSON), written atomically."""
+        meta = json.dumps({"format": FORMAT, "sizes": self.net.sizes, **record})
+        _atomic_savez(Path(path), params=self.params, meta=np.array(meta))
+
+    @classmethod
+    def load(cls, path: str | Path) -> EvolvedPolicy:
+        """ModelError for a file that is not an evolved policy (another learner's included)."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta, params = json.loads(str(data["meta"])), data["params"]
+        except (OSError, ValueError, KeyError, EOFError) as err:
+            raise ModelError(f"{path}: not a walker_ros evolved (ga) policy ({err})") from None
+        if meta.get("format") != FORMAT:
+            raise ModelError(f"{path}: not a walker_ros evolved (ga) policy")
+        sizes = meta["sizes"]
+        try:
+            return cls(TanhNet(sizes[0], sizes[-1], tuple(sizes[1:-1])), params)
+        except ValueError as err:
+            raise ModelError(f"{path}: {err}") from None
+
+
+def _atomic_savez(path: Path, **arrays) -> None:
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+STALL_DISTANCE = 0.5  # m of forward progress that resets the stall count (a stride: ~10 steps)
+
+
+def play(
+    spec: EnvSpec,
+    net: TanhNet,
+    candidates: np.ndarray,
+    seeds: list[int],
+    fall_reward: float | None = None,
+    stall_steps: int = 0,
+) -> tuple[np.ndarray, int]:
+    """Every candidate's mean return over the episodes from `seeds` (one env, each episode
+    reset with its seed), and the env steps taken. A Ray task or a plain call."""
+    env = spec()
+    fitness, steps = np.empty(len(candidates)), 0
+    try:
+        for index, params in enumerate(candidates):
+            act, total = EvolvedPolicy(net, params), 0.0
+            for seed in seeds:
+                obs, _ = env.reset(seed=seed)
+                furthest, stalled, done = env.unwrapped.hull.position[0], 0, False
+                while not done:
+                    obs, reward, terminated, truncated, _ = env.step(act(obs))
+                    if terminated and reward == FALL_REWARD and fall_reward is not None:
+                        reward = fall_reward
+                    total += reward
+                    steps += 1
+                    x = env.unwrapped.hull.position[0]
+                    if x > furthest + STALL_DISTANCE:
+                        furthest, stalled = x, 0
+                    else:
+                        stalled += 1
+                    done = terminated or truncated or 0 < stall_steps <= stalled
+            fitness[index] = total / len(seeds)
+    finally:
+        env.close()
+    return fitness, steps
+
+
+def centred_ranks(fitness: np.ndarray) -> np.ndarray:
+    """Ranks scaled to [-0.5, 0.5] (ties broken by position), as OpenAI-ES shapes fitness."""
+    ranks = np.empty(len(fitness))
+    ranks[np.argsort(fitness, kind="stable")] = np.arange(len(fitness))
+    return ranks / (len(fitness) - 1) - 0.5
+
+
+@dataclass
+class Generation:
+    """What one generation did: its fitness, the network to ship and its steps."""
+
+    index: int
+    fitness: np.ndarray
+    steps: int
+    shipped: np.ndarray
+
+
+class Evolution:
+    """The state of a run (population or centre, Adam moments) and one generation's step.
+
+    `evaluate(candidates, seeds) -> (fitness, steps)` plays the candidates (see `play`); the
+    trainer hands it one that fans the candidates out."""
+
+    def __init__(self, config: EvolutionConfig, obs_dim: int = 24, act_dim: int = 4):
+        if config.method not in METHODS:
+            raise ValueError(f"unknown method {config.method!r}: choose from {METHODS}")
+        if config.method == "es" and config.population % 2:
+            raise ValueError("es: the population must be even (mirrored pairs)")
+        if config.method == "ga" and not 1 <= config.elite < config.population:
+            raise ValueError("ga: elite must be at least 1 and below the population")
+        self.config = config
+        self.net = TanhNet(obs_dim, act_dim, tuple(config.hidden))
+        first = self.net.initial(np.random.default_rng([config.seed, 0]))
+        self.generation = 0
+        self.env_steps = 0
+        if config.method == "ga":
+            # Generation 0: the first network and mutants of it.
+            noise = self._noise(config.population - 1)
+            self.population = np.vstack([first, first + config.sigma * noise])
+        else:
+            self.centre = first.astype(np.float64)
+            self.moments = np.zeros((2, self.net.size))
+        self.shipped = first
+
+    def _noise(self, rows: int) -> np.ndarray:
+        """This generation's Gaussian noise, from the seed and the generation alone."""
+        rng = np.random.default_rng([self.config.seed, 1, self.generation])
+        return rng.standard_normal((rows, self.net.size), dtype=np.float32)
+
+    def seeds(self) -> list[int]:
+        """The terrain seeds every candidate of this generation plays."""
+        start = (self.config.seed * 1_000_003 + self.generation * self.config.episodes) % 2**31
+        return [start + k for k in range(self.config.episodes)]
+
+    def candidates(self) -> np.ndarray:
+        if self.config.method == "ga":
+            return self.population
+        noise = self._noise(self.config.population // 2)
+        centre = self.centre.astype(np.float32)
+        return np.vstack([centre + self.config.sigma * noise, centre - self.config.sigma * noise])
+
+    def step(self, evaluate: Callable[[np.ndarray, list[int]], tuple[np.ndarray, int]]):
+        """Play this generation and make the next; returns its Generation."""
+        cfg = self.config
+        candidates = self.candidates()
+        fitness, steps = evaluate(candidates, self.seeds())
+        fitness = np.asarray(fitness, dtype=np.float64)
+        if cfg.method == "ga":
+            order = np.argsort(-fitness, kind="stable")
+            elite = candidates[order[: cfg.elite]]
+            self.shipped = elite[0].copy()
+            self.generation += 1  # the children's noise belongs to the next generation
+            noise = self._noise(cfg.population - cfg.elite)
+            rng = np.random.default_rng([cfg.seed, 2, self.generation])
+            parents = elite[rng.integers(0, cfg.elite, cfg.population - cfg.elite)]
+            self.population = np.vstack([elite, parents + cfg.sigma * noise])
+        else:
+            half = cfg.population // 2
+            weights = centred_ranks(fitness)
+            noise = self._noise(half).astype(np.float64)
+            gradient = (weights[:half] - weights[half:]) @ noise / (cfg.population * cfg.sigma)
+            self._adam(gradient - cfg.weight_decay * self.centre)
+            self.shipped = self.centre.astype(np.float32)
+            self.generation += 1
+        self.env_steps += steps
+        return Generation(self.generation - 1, fitness, steps, self.shipped.copy())
+
+    def _adam(self, ascent: np.ndarray, beta1: float = 0.9, beta2: float = 0.999) -> None:
+        t = self.generation + 1
+        self.moments[0] = beta1 * self.moments[0] + (1 - beta1) * ascent
+        self.moments[1] = beta2 * self.moments[1] + (1 - beta2) * ascent**2
+        m_hat = self.moments[0] / (1 - beta1**t)
+        v_hat = self.moments[1] / (1 - beta2**t)
+        self.centre += self.config.learning_rate * m_hat / (np.sqrt(v_hat) + 1e-8)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Everything the next generation depends on (the checkpoint's arrays)."""
+        state = {
+            "generation": np.array(self.generation),
+            "env_steps": np.array(self.env_steps),
+            "shipped": self.shipped,
+            "config": np.array(json.dumps(dataclasses.asdict(self.config))),
+        }
+        if self.config.method == "ga":
+            return state | {"population": self.population}
+        return state | {"centre": self.centre, "moments": self.moments}
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        """ModelError when the checkpoint's run had another method or network."""
+        theirs = json.loads(str(state["config"]))
+        for key in ("method", "population", "hidden"):
+            mine = dataclasses.asdict(self.config)[key]
+            if list(np.atleast_1d(theirs[key])) != list(np.atleast_1d(mine)):
+                raise ModelError(f"the checkpoint's {key} is {theirs[key]}, this run's {mine}")
+        self.generation = int(state["generation"])
+        self.env_steps = int(state["env_steps"])
+        self.shipped = state["shipped"]
+        if self.config.method == "ga":
+            self.population = state["population"]
+        else:
+            self.centre, self.moments = state["centre"], state["moments"].copy()
+            self.centre = self.centre.copy()
+
+
+GENERATION_FIELDS = (
+    "generation",
+    "env_steps",
+    "best",
+    "mean",
+    "median",
+    "worst",
+    "wall_s",
+    "steps_per_s",
+    "nodes",
+)
+EVAL_FIELDS = ("generation", "env_steps", "mean", "std", "min", "max", "wall_s")
+
+
+class _Stopped(Exception):
+    """A stop arrived mid-generation: the generation is dropped, the checkpoint before it kept."""
+
+
+def _play_on_node(spec, net, candidates, seeds, fall_reward, stall_steps):
+    """`play`, and the node (Ray node address or host name) that ran it."""
+    from walker_ros.evaluation.fanout import this_node
+
+    return (*play(spec, net, candidates, seeds, fall_reward, stall_steps), this_node())
+
+
+def train_evolution(
+    config: EvolutionConfig,
+    out_dir: str | Path,
+    fan=None,
+    log: Callable[[str], None] = print,
+    on_generation: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> Evolution:
+    """Evolve until config.generations or should_stop(), resuming from OUT/checkpoint.npz.
+
+    Each generation's candidates are played by `fan` (a walker_ros.evaluation.fanout.Fanout:
+    in process, or one Ray task per candidate) and logged to OUT/generations.csv with each
+    node's share; every eval_interval generations the network to ship is evaluated as
+    `walker-ros evaluate` does (OUT/evals.csv) and the best kept (best.npz); final.npz at the
+    end. A stop drops the generation in progress: the checkpoint holds the one before.
+    """
+    from tqdm import tqdm
+
+    from walker_ros.evaluation.evaluate import evaluate
+    from walker_ros.evaluation.fanout import Fanout
+    from walker_ros.learning.logs import CsvLog, read_csv
+    from walker_ros.robot.perturbations import EASING_CONDITIONS, Conditions
+
+    fan = fan or Fanout(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    evolution = Evolution(config)
+    checkpoint = out / "checkpoint.npz"
+    if checkpoint.exists():
+        try:
+            with np.load(checkpoint, allow_pickle=False) as data:
+                state = {k: data[k] for k in data.files}
+            evolution.load_state(state)
+        except (OSError, ValueError, KeyError, EOFError, ModelError) as err:
+            raise ModelError(f"{checkpoint}: not this run's checkpoint ({err})") from None
+        log(f"resumed from {checkpoint} at generation {evolution.generation}")
+    (out / "config.json").write_text(
+        json.dumps({"evolution": dataclasses.asdict(config)}, indent=2)
+    )
+    generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS)
+    evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
+    best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
+    spec = EnvSpec(config.hardcore, dict(config.conditions))
+    # Evaluations run the conditions as they end: a terrain_difficulty at nominal.
+    spans = {n: v for n, v in config.conditions.items() if n not in EASING_CONDITIONS}
+    start, start_steps = time.perf_counter(), evolution.env_steps
+    bar = tqdm(total=config.generations, initial=evolution.generation, unit="gen", disable=None)
+
+    def fitness(candidates: np.ndarray, seeds: list[int]) -> tuple[np.ndarray, int]:
+        def check(index: int, result) -> None:
+            if should_stop():
+                raise _Stopped
+
+        pieces = [
+            (
+                spec,
+                evolution.net,
+                candidates[i : i + 1],
+                seeds,
+                config.fall_reward,
+                config.stall_steps,
+            )
+            for i in range(len(candidates))
+        ]
+        names = [f"generation {evolution.generation} candidate {i}" for i in range(len(pieces))]
+        results = fan.map(_play_on_node, pieces, on_result=check, names=names)
+        shares.clear()
+        for _, _, node in results:
+            shares[node] = shares.get(node, 0) + 1
+        return np.concatenate([r[0] for r in results]), sum(r[1] for r in results)
+
+    shares: dict[str, int] = {}
+    try:
+        while evolution.generation < config.generations and not should_stop():
+            try:
+                generation = evolution.step(fitness)
+            except _Stopped:
+                break
+            _atomic_savez(checkpoint, **evolution.state())
+            wall = time.perf_counter() - start
+            row = {
+                "generation": generation.index,
+                "env_steps": evolution.env_steps,
+                "best": round(float(generation.fitness.max()), 3),
+                "mean": round(float(generation.fitness.mean()), 3),
+                "median": round(float(np.median(generation.fitness)), 3),
+                "worst": round(float(generation.fitness.min()), 3),
+                "wall_s": round(wall, 1),
+                "steps_per_s": round((evolution.env_steps - start_steps) / max(wall, 1e-9), 1),
+                "nodes": " ".join(f"{node}:{n}" for node, n in sorted(shares.items())),
+            }
+            generations_log.write(row)
+            if on_generation is not None:
+                on_generation(row)
+            bar.update(1)
+            if config.eval_interval and evolution.generation % config.eval_interval == 0:
+                policy = EvolvedPolicy(evolution.net, generation.shipped)
+                summary = evaluate(
+                    policy,
+                    config.eval_episodes,
+                    config.eval_seed,
+                    config.hardcore,
+                    conditions=Conditions.parse(spans),
+                ).summary()
+                evals_log.write(
+                    {"generation": generation.index, "env_steps": evolution.env_steps}
+                    | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+                    | {"wall_s": round(time.perf_counter() - start, 1)}
+                )
+                log(
+                    f"generation {generation.index}: eval mean {summary['mean']:.1f} "
+                    f"+- {summary['std']:.1f}"
+                )
+                bar.set_postfix_str(f"eval {summary['mean']:.1f}")
+                if summary["mean"] > best_mean:
+                    best_mean = summary["mean"]
+                    policy.save(out / "best.npz", generation=generation.index, eval=summary["mean"])
+        if evolution.generation >= config.generations:
+            EvolvedPolicy(evolution.net, evolution.shipped).save(
+                out / "final.npz", generation=evolution.generation - 1
+            )
+    finally:
+        bar.close()
+        generations_log.close()
+        evals_log.close()
+    return evolution
+
+
+def run_serially(config: EvolutionConfig, log: Callable[[str], None] = print) -> Evolution:
+    """A whole run in this process with no logs or checkpoints (tests, quick trials)."""
+    evolution = Evolution(config)
+    spec = EnvSpec(config.hardcore, dict(config.conditions))
+    start = time.perf_counter()
+    while evolution.generation < config.generations:
+        generation = evolution.step(
+            lambda c, s: play(spec, evolution.net, c, s, config.fall_reward, config.stall_steps)
+        )
+        log(
+            f"generation {generation.index}: best {generation.fitness.max():.1f} "
+            f"mean {generation.fitness.mean():.1f} ({time.perf_counter() - start:.0f} s)"
+        )
+    return evolution

@@ -1,0 +1,32 @@
+"""The run folders' CSV logs: appended row by row, so a resumed run carries on the same file."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+
+class CsvLog:
+    """Append-only CSV that survives restarts (header written once)."""
+
+    def __init__(self, path: Path, fields: tuple[str, ...]):
+        new = not path.exists()
+        self.file = path.open("a", newline="")
+        self.writer = csv.DictWriter(self.file, fieldnames=fields, extrasaction="ignore")
+        if new:
+            self.writer.writeheader()
+
+    def write(self, row: dict) -> None:
+        self.writer.writerow(row)
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def read_csv(path: Path) -> list[dict]:
+    """The rows of a log, none when it does not exist yet."""
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
