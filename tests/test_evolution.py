@@ -165,6 +165,7 @@ def ga_params(out, **extra):
         "output": str(out),
         "jobs": 1,
         "ga.population": 4,
+        "ga.elite": 2,
         "ga.generations": 2,
         "ga.hidden": [8],
         "ga.stall_steps": 20,
@@ -184,6 +185,14 @@ def test_the_trainer_evolves_logs_and_writes_a_loadable_model(ros, tmp_path):
     assert [row["generation"] for row in published] == [0, 1]
     for name in ("generations.csv", "evals.csv", "checkpoint.npz", "best.npz", "final.npz"):
         assert (tmp_path / "ga" / name).exists(), name
+
+
+def test_settings_no_run_can_take_are_start_up_errors(ros, tmp_path):
+    with pytest.raises(StartupError, match="elite must be at least 1 and below the population"):
+        ros.add(TrainerNode, parameter_overrides=ga_params(tmp_path, **{"ga.elite": 4}))
+    odd = ga_params(tmp_path, **{"ga.method": "es", "ga.population": 5})
+    with pytest.raises(StartupError, match="es: the population must be even"):
+        ros.add(TrainerNode, parameter_overrides=odd)
 
 
 def test_the_trainers_ga_takes_only_the_local_source(ros, tmp_path):

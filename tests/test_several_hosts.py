@@ -2,11 +2,13 @@
 machines on one subnet, with `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`. A lockstep sim on one
 host and the policy on another give the in-process returns; a trainer on a third learns from
 sims on the other two; a Ray cluster with its head on one host and a worker on another runs a
-robustness suite's rows on both. Root only (namespaces); every address stays inside the
-namespaces the test made, and deleting them removes their links and the bridge."""
+robustness suite's rows on both, and a genetic algorithm's fitness. Root only (namespaces);
+every address stays inside the namespaces the test made, and deleting them removes their links
+and the bridge."""
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
@@ -18,6 +20,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 from processes import WALKER_ROS, Process, wait_for_bag
 
@@ -26,6 +29,7 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import LOCAL_RAY_ENV
 from walker_ros.evaluation.robustness import run_suite, target_rows
+from walker_ros.learning.evolution import EvolutionConfig, train_evolution
 from walker_ros.learning.td3 import load_tensors
 from walker_ros.testing import next_domain_id
 
@@ -182,7 +186,27 @@ def test_a_trainer_on_a_third_host_learns_from_sims_on_the_other_two(hosts, tmp_
     assert int(load_tensors(out / "checkpoint.pt")["step"]) >= 600, output
 
 
-def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(hosts, tmp_path):
+@dataclass
+class RayCluster:
+    """A Ray head on the first host and a worker on the second, one CPU each."""
+
+    head: Host
+    worker: Host
+    address: str
+    env: dict
+    domain_id: int
+
+    def run_on_head(self, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+        """`walker-ros ARGS...` on the head's host, its output captured."""
+        command = ["netns", "exec", self.head.namespace, str(WALKER_ROS), *args]
+        return subprocess.run(
+            [IP, *command], env={**self.env, "ROS_DOMAIN_ID": str(self.domain_id)},
+            capture_output=True, text=True, timeout=300, cwd=cwd,
+        )  # fmt: skip
+
+
+@pytest.fixture
+def ray_cluster(hosts, tmp_path) -> Iterator[RayCluster]:
     head, worker, _ = hosts
     domain_id = next_domain_id()
     # Token authentication on every node: `ray start` makes ~/.ray/auth_token on the head.
@@ -203,18 +227,44 @@ def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(hosts,
         assert nodes[0].wait_for("Ray runtime started", 90), nodes[0].output()
         nodes.append(ray_start(worker, "--address", address))
         assert nodes[1].wait_for("Ray runtime started", 90), nodes[1].output()
-        args = ["robustness", "--policy", "td3", "--episodes", "2", "--targets", "--json"]
-        command = ["netns", "exec", head.namespace, str(WALKER_ROS), *args, "--address", address]
-        run = subprocess.run(
-            [IP, *command], env={**env, "ROS_DOMAIN_ID": str(domain_id)},
-            capture_output=True, text=True, timeout=300, cwd=tmp_path,
-        )  # fmt: skip
+        yield RayCluster(head, worker, address, env, domain_id)
     finally:
         for node in nodes:
             node.stop(signal.SIGTERM)  # `ray start --block` stops its node's processes
         shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(ray_cluster, tmp_path):
+    args = ["robustness", "--policy", "td3", "--episodes", "2", "--targets", "--json"]
+    run = ray_cluster.run_on_head([*args, "--address", ray_cluster.address], tmp_path)
     assert run.returncode == 0, run.stderr
     rows = json.loads(run.stdout)["policies"]["td3"]
-    assert {r.pop("node") for r in rows} == {head.address, worker.address}
+    assert {r.pop("node") for r in rows} == {ray_cluster.head.address, ray_cluster.worker.address}
     here = run_suite("td3", None, 2, 0, rows=target_rows())
     assert rows == [{k: v for k, v in r.items() if k != "node"} for r in here]
+
+
+def test_the_genetic_algorithm_on_two_hosts_evolves_the_serial_population(ray_cluster, tmp_path):
+    generations, population, elite = 3, 8, 2
+    args = ["trainer", "--ros-args", "-p", "algorithm:=ga", "-p", f"output:={tmp_path / 'ga'}"]
+    for name, value in [("address", ray_cluster.address), ("ga.population", population),
+                        ("ga.generations", generations), ("ga.elite", elite), ("ga.hidden", "[8]"),
+                        ("ga.stall_steps", 20), ("ga.eval_interval", 0)]:  # fmt: skip
+        args += ["-p", f"{name}:={value}"]
+    run = ray_cluster.run_on_head(args, tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert f"fitness on the Ray cluster at {ray_cluster.address}: 2 nodes" in run.stderr
+    config = EvolutionConfig(
+        population=population, generations=generations, elite=elite, hidden=(8,),
+        stall_steps=20, eval_interval=0,
+    )  # fmt: skip
+    serial = train_evolution(config, tmp_path / "serial", log=lambda _: None)
+    with np.load(tmp_path / "ga" / "checkpoint.npz") as on_cluster:
+        assert np.array_equal(on_cluster["population"], serial.population)
+    with (tmp_path / "ga" / "generations.csv").open() as f:
+        shares = [dict(s.split(":") for s in r["nodes"].split()) for r in csv.DictReader(f)]
+    assert {node for share in shares for node in share} == {
+        ray_cluster.head.address,
+        ray_cluster.worker.address,
+    }
+    assert all(sum(map(int, share.values())) == population for share in shares)

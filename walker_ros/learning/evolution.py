@@ -69,6 +69,20 @@ class EvolutionConfig:
     eval_episodes: int = 10
     eval_seed: int = 1_000_000
 
+    def __post_init__(self):
+        """ValueError for settings no run can take."""
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}: choose from {', '.join(METHODS)}")
+        if self.method == "es" and self.population % 2:
+            raise ValueError(
+                f"es: the population must be even (mirrored pairs), got {self.population}"
+            )
+        if self.method == "ga" and not 1 <= self.elite < self.population:
+            raise ValueError(
+                f"ga: elite must be at least 1 and below the population ({self.population}), "
+                f"got {self.elite}"
+            )
+
 
 class TanhNet:
     """obs -> tanh layers -> tanh action, its weights and biases one flat float32 vector."""
@@ -206,12 +220,6 @@ class Evolution:
     trainer hands it one that fans the candidates out."""
 
     def __init__(self, config: EvolutionConfig, obs_dim: int = 24, act_dim: int = 4):
-        if config.method not in METHODS:
-            raise ValueError(f"unknown method {config.method!r}: choose from {METHODS}")
-        if config.method == "es" and config.population % 2:
-            raise ValueError("es: the population must be even (mirrored pairs)")
-        if config.method == "ga" and not 1 <= config.elite < config.population:
-            raise ValueError("ga: elite must be at least 1 and below the population")
         self.config = config
         self.net = TanhNet(obs_dim, act_dim, tuple(config.hidden))
         first = self.net.initial(np.random.default_rng([config.seed, 0]))

@@ -177,6 +177,7 @@ class TrainerNode(Node):
         self._declare_ga(declare_)
         # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
         self.conditions = declare_conditions(self)
+        self.evolution = self._evolution_config() if self.algorithm == "ga" else None
         self.progress = self.create_publisher(
             DiagnosticArray, contract.TRAINER_PROGRESS, contract.STEP_QOS
         )
@@ -250,6 +251,23 @@ class TrainerNode(Node):
         self.address = declare_(
             "address", "", "ga: a Ray cluster's head HOST:PORT (default: $RAY_ADDRESS)"
         )
+
+    def _evolution_config(self):
+        from walker_ros.learning.evolution import EvolutionConfig
+
+        ga = dict(self.ga)
+        fall_reward = ga.pop("fall_reward")
+        try:
+            return EvolutionConfig(
+                **ga | {"hidden": tuple(ga["hidden"])},
+                seed=self.seed,
+                hardcore=self.hardcore,
+                conditions={n: str(s) for n, s in self.conditions.spans.items()},
+                fall_reward=None if fall_reward == FALL_REWARD else fall_reward,
+                eval_episodes=self.eval_episodes,
+            )
+        except ValueError as err:
+            raise StartupError(str(err)) from None
 
     def publish_progress(self, row: dict) -> None:
         status = DiagnosticStatus(name="trainer", message=self.algorithm)
@@ -371,26 +389,16 @@ class TrainerNode(Node):
         """Neuroevolution with its fitness fanned out (in process, a local Ray or a cluster);
         OUTPUT/model.npz is the best evaluated network, else the last."""
         from walker_ros.evaluation.fanout import Fanout, FanoutError
-        from walker_ros.learning.evolution import EvolutionConfig, train_evolution
+        from walker_ros.learning.evolution import train_evolution
 
         if self.source != "local":
             raise StartupError("ga plays its candidates in its own envs or Ray tasks: source local")
-        ga = dict(self.ga)
-        fall_reward = ga.pop("fall_reward")
-        config = EvolutionConfig(
-            **ga | {"hidden": tuple(ga["hidden"])},
-            seed=self.seed,
-            hardcore=self.hardcore,
-            conditions={n: str(s) for n, s in self.conditions.spans.items()},
-            fall_reward=None if fall_reward == FALL_REWARD else fall_reward,
-            eval_episodes=self.eval_episodes,
-        )
         log = self.get_logger().info
         try:
             with Fanout(self.jobs, self.address or None) as fan:
                 log(f"fitness {fan.describe()}")
-                train_evolution(config, out, fan, log, self.publish_progress, stopped)
-        except (ValueError, ModelError, FanoutError) as err:
+                train_evolution(self.evolution, out, fan, log, self.publish_progress, stopped)
+        except (ModelError, FanoutError) as err:
             raise StartupError(str(err)) from None
         model = out / "model.npz"
         for chosen in (out / "best.npz", out / "final.npz"):
