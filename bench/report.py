@@ -72,6 +72,31 @@ def fanout_cost_rows(text: str) -> list[Row]:
     ]
 
 
+def ga_speed_rows(text: str) -> list[Row]:
+    run = line(r"CPU: .*; population (?P<population>\d+), (?P<generations>.*)", text)
+    serial = line(
+        r"in this process\s+(?P<rate>{n}) generations/min\s+(?P<steps>{n}) env steps/s.*", text
+    )
+    rays = lines(
+        r"local Ray, (?P<cpus>\d+) CPUs?\s+(?P<rate>{n}) generations/min\s+(?P<steps>{n}) env "
+        r"steps/s\s+(?P<ratio>{n})x \(start (?P<start>{n}) s, stop (?P<stop>{n}) s\)",
+        text,
+    )
+    if not (run and serial):
+        return []
+    return [
+        (
+            f"`bench/ga_speed.py`, genetic algorithm (population {run['population']}, "
+            f"{run['generations']}), fitness as Ray tasks on {ray['cpus']} CPU"
+            f"{'s' * (ray['cpus'] != '1')}",
+            f"{ray['rate']} generations/min ({commas(ray['steps'])} env steps/s)",
+            f"in this process, {serial['rate']} generations/min",
+            f"{ray['ratio']}x (Ray's start {ray['start']} s, stop {ray['stop']} s, not in it)",
+        )
+        for ray in rays
+    ]
+
+
 def lockstep_rows(text: str) -> list[Row]:
     raw = line(r"raw gymnasium\s+(?P<rate>{n}) steps/s\s+1.00x", text)
     loops = lines(
@@ -326,6 +351,7 @@ PRECISIONS = ["fp32", "bf16"] if native_bf16() else ["fp32"]
 # smoke arguments: tests/test_benches.py's SMOKE
 BENCHES = {
     "fanout_cost": Bench([], ["--episodes", "1", "--jobs", "2"], fanout_cost_rows),
+    "ga_speed": Bench([], ["--generations", "1", "--population", "4"], ga_speed_rows),
     "lockstep": Bench([], ["--seconds", "1"], lockstep_rows),
     "realtime_under_load": Bench(
         ["--episodes", "10"],

@@ -22,6 +22,7 @@ SAMPLES = Path(__file__).resolve().parent / "data" / "bench_samples"  # their sm
 # median seed is not solved within the goal, as none can be in 300 steps.
 SMOKE = {
     "fanout_cost.py": (["--episodes", "1", "--jobs", "2"], "with start and stop"),
+    "ga_speed.py": (["--generations", "1", "--population", "4"], "same population"),
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
     "recipe_speed.py": (
         ["--steps", "200", "--recipes", "fast", "--precisions", "fp32"],
