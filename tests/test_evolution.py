@@ -120,8 +120,12 @@ def test_a_stopped_run_resumes_to_the_uninterrupted_population(tmp_path, method)
     for key, value in whole.state().items():
         assert np.array_equal(resumed.state()[key], value), key
     with (tmp_path / "part" / "generations.csv").open() as f:
-        assert [int(r["generation"]) for r in csv.DictReader(f)] == [0, 1, 2]
-    assert (tmp_path / "part" / "final.npz").exists()
+        logged = list(csv.DictReader(f))
+    assert [int(r["generation"]) for r in logged] == [0, 1, 2]
+    walls = [float(r["wall_s"]) for r in logged]
+    assert walls == sorted(walls)  # the run's training time counts on across its processes
+    record = EvolvedPolicy.record(tmp_path / "part" / "final.npz")
+    assert record == {"generation": 2, "env_steps": whole.env_steps}
 
 
 def test_a_checkpoint_of_another_method_is_one_error(tmp_path):

@@ -134,6 +134,13 @@ class EvolvedPolicy:
         meta = json.dumps({"format": FORMAT, "sizes": self.net.sizes, **record})
         _atomic_savez(Path(path), params=self.params, meta=np.array(meta))
 
+    @staticmethod
+    def record(path: str | Path) -> dict:
+        """What the file says of its training (generation, env_steps, wall_s, ...)."""
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+        return {k: v for k, v in meta.items() if k not in ("format", "sizes")}
+
     @classmethod
     def load(cls, path: str | Path) -> EvolvedPolicy:
         """ModelError for a file that is not an evolved policy (another learner's included)."""
@@ -381,6 +388,9 @@ def train_evolution(
     generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS)
     evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
+    # wall_s counts on from the run's earlier processes: the whole run's training time.
+    earlier = read_csv(out / "generations.csv")
+    wall_before = float(earlier[-1]["wall_s"]) if earlier else 0.0
     spec = EnvSpec(config.hardcore, dict(config.conditions))
     # Evaluations run the conditions as they end: a terrain_difficulty at nominal.
     spans = {n: v for n, v in config.conditions.items() if n not in EASING_CONDITIONS}
@@ -418,7 +428,7 @@ def train_evolution(
             except _Stopped:
                 break
             _atomic_savez(checkpoint, **evolution.state())
-            wall = time.perf_counter() - start
+            wall = wall_before + time.perf_counter() - start
             row = {
                 "generation": generation.index,
                 "env_steps": evolution.env_steps,
@@ -427,7 +437,9 @@ def train_evolution(
                 "median": round(float(np.median(generation.fitness)), 3),
                 "worst": round(float(generation.fitness.min()), 3),
                 "wall_s": round(wall, 1),
-                "steps_per_s": round((evolution.env_steps - start_steps) / max(wall, 1e-9), 1),
+                "steps_per_s": round(
+                    (evolution.env_steps - start_steps) / max(time.perf_counter() - start, 1e-9), 1
+                ),
                 "nodes": " ".join(f"{node}:{n}" for node, n in sorted(shares.items())),
             }
             generations_log.write(row)
@@ -446,7 +458,7 @@ def train_evolution(
                 evals_log.write(
                     {"generation": generation.index, "env_steps": evolution.env_steps}
                     | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
-                    | {"wall_s": round(time.perf_counter() - start, 1)}
+                    | {"wall_s": round(wall_before + time.perf_counter() - start, 1)}
                 )
                 log(
                     f"generation {generation.index}: eval mean {summary['mean']:.1f} "
@@ -455,10 +467,19 @@ def train_evolution(
                 bar.set_postfix_str(f"eval {summary['mean']:.1f}")
                 if summary["mean"] > best_mean:
                     best_mean = summary["mean"]
-                    policy.save(out / "best.npz", generation=generation.index, eval=summary["mean"])
+                    policy.save(
+                        out / "best.npz",
+                        generation=generation.index,
+                        env_steps=evolution.env_steps,
+                        wall_s=row["wall_s"],
+                        eval_mean=summary["mean"],
+                        eval_episodes=config.eval_episodes,
+                    )
         if evolution.generation >= config.generations:
             EvolvedPolicy(evolution.net, evolution.shipped).save(
-                out / "final.npz", generation=evolution.generation - 1
+                out / "final.npz",
+                generation=evolution.generation - 1,
+                env_steps=evolution.env_steps,
             )
     finally:
         bar.close()
