@@ -65,12 +65,13 @@ def test_json_output(capsys):
     assert out["falls_at"] == {}  # no obstacles on the normal terrain
 
 
-@pytest.mark.parametrize("content", [None, b"", b"not a torch file", b"PK\x03\x04garbage"])
-def test_bad_model_file_is_one_line_and_exit_2(tmp_path, capsys, content):
-    model = tmp_path / "td3.pt"
+@pytest.mark.parametrize("policy, name", [("td3", "td3.pt"), ("ga", "ga.npz")])
+@pytest.mark.parametrize("content", [None, b"", b"not a model file", b"PK\x03\x04garbage"])
+def test_bad_model_file_is_one_line_and_exit_2(tmp_path, capsys, content, policy, name):
+    model = tmp_path / name
     if content is not None:
         model.write_bytes(content)
-    code = cli.main(["evaluate", "--policy", "td3", "--model", str(model), "--episodes", "1"])
+    code = cli.main(["evaluate", "--policy", policy, "--model", str(model), "--episodes", "1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert err[-1].startswith("error: ") and str(model) in err[-1]

@@ -18,6 +18,7 @@ import dataclasses
 import json
 import os
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -147,7 +148,7 @@ class EvolvedPolicy:
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta, params = json.loads(str(data["meta"])), data["params"]
-        except (OSError, ValueError, KeyError, EOFError) as err:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
             raise ModelError(f"{path}: not a walker_ros evolved (ga) policy ({err})") from None
         if meta.get("format") != FORMAT:
             raise ModelError(f"{path}: not a walker_ros evolved (ga) policy")
@@ -379,7 +380,7 @@ def train_evolution(
             with np.load(checkpoint, allow_pickle=False) as data:
                 state = {k: data[k] for k in data.files}
             evolution.load_state(state)
-        except (OSError, ValueError, KeyError, EOFError, ModelError) as err:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, ModelError) as err:
             raise ModelError(f"{checkpoint}: not this run's checkpoint ({err})") from None
         log(f"resumed from {checkpoint} at generation {evolution.generation}")
     (out / "config.json").write_text(
