@@ -11,6 +11,7 @@ import time
 from functools import partial
 from pathlib import Path
 
+import numpy as np
 import pytest
 from processes import CpuWait, Process, wait_for_bag
 from rosbags.highlevel import AnyReader
@@ -137,3 +138,23 @@ def test_a_trainer_whose_sims_stopped_first_exits_with_its_checkpoint(trainer_on
     assert checkpoint_step(out) > 0, output
     if not signalled:
         assert "the sim left" in output and "training ends with a checkpoint" in output, output
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_two_signals_to_the_genetic_algorithm_keep_its_population(tmp_path, jobs):
+    """In process (jobs 1) or on a local Ray (jobs 2): the generation in progress is dropped,
+    the checkpoint keeps the one before, and the same output resumes from it."""
+    rng = random.Random()
+    domain_id = next_domain_id()
+    out = tmp_path / "ga"
+    params = [f"output:={out}", "algorithm:=ga", f"jobs:={jobs}", "ga.eval_interval:=0"]
+    args = ["trainer", "--ros-args", *[arg for p in params for arg in ("-p", p)]]
+    for run in range(3):
+        trainer = Process(args, domain_id, tmp_path)
+        evolving = partial(trainer.wait_for, "generation", timeout=120)
+        output = stopped_twice(trainer, evolving, rng, f"run {run}")
+        with np.load(out / "checkpoint.npz") as state:
+            generation = int(state["generation"])
+        assert generation > 0, f"run {run}\n{output}"
+        if run:
+            assert f"resumed from {out / 'checkpoint.npz'} at generation" in output, output

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import socket
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -155,6 +157,7 @@ class Fanout:
             options = {"address": "local", "num_cpus": self.jobs * self.cpus_per_piece}
         # Token authentication is on; its notice at start-up says so on every run.
         logging.getLogger("ray._private.authentication").setLevel(logging.ERROR)
+        handlers = _stop_handlers()
         try:
             ray.init(
                 **options,
@@ -169,6 +172,9 @@ class Fanout:
                 f"the Ray head at {self.address} refused this run ({str(err).splitlines()[0]}): "
                 "check that RAY_AUTH_MODE=token and the head's token are set here too"
             ) from None
+        # Ray's core takes SIGTERM for itself (it exits 1): a node's stop stays the node's.
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
         self._started = True
 
     def map(
@@ -225,6 +231,15 @@ class Fanout:
             if on_result is not None:
                 on_result(index, results[index])
         return results
+
+
+def _stop_handlers() -> dict[int, Any]:
+    """This process's own SIGINT and SIGTERM handlers (none off the main thread, where they
+    cannot be set again, nor where Python did not install them)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    return {sig: handler for sig, handler in handlers.items() if handler is not None}
 
 
 def _in_order(on_result: Callable[[int, Any], None]) -> Callable[[int, Any], None]:
