@@ -156,8 +156,10 @@ def test_the_serial_population_equals_the_one_played_on_a_local_ray(tmp_path, mo
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     config = tiny("es", generations=2, eval_interval=0)
     serial = train_evolution(config, tmp_path / "serial", log=lambda _: None)
+    logged = []
     with Fanout(2) as fan:
-        on_ray = train_evolution(config, tmp_path / "ray", fan, log=lambda _: None)
+        on_ray = train_evolution(config, tmp_path / "ray", fan, log=logged.append)
+    assert logged == ["generation 0: candidates per node 127.0.0.1:6"]
     assert np.array_equal(serial.centre, on_ray.centre)
     with (tmp_path / "ray" / "generations.csv").open() as f:
         assert [r["nodes"] for r in csv.DictReader(f)] == ["127.0.0.1:6"] * 2

@@ -254,6 +254,7 @@ def test_the_genetic_algorithm_on_two_hosts_evolves_the_serial_population(ray_cl
     run = ray_cluster.run_on_head(args, tmp_path)
     assert run.returncode == 0, run.stdout + run.stderr
     assert f"fitness on the Ray cluster at {ray_cluster.address}: 2 nodes" in run.stderr
+    assert "generation 0: candidates per node " in run.stderr
     config = EvolutionConfig(
         population=population, generations=generations, elite=elite, hidden=(8,),
         stall_steps=20, eval_interval=0,

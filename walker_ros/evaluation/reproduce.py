@@ -3,7 +3,8 @@
 Random control, Monte Carlo and Q-learning are rerun from scratch (sizes are flags; the
 defaults are the paper's 1000 episodes); TD3 is the shipped nominal model (td3.pt, trained on
 the plain env as the paper's) evaluated as the paper did (25 episodes), plus its training
-run's record when given. Learning curves go to PNGs like the
+run's record when given. The genetic algorithm, the paper's future work, is its shipped model
+(ga.npz) with the budget it was trained in. Learning curves go to PNGs like the
 paper's figures 5-8.
 """
 
@@ -15,8 +16,10 @@ import sys
 from pathlib import Path
 
 from walker_ros.cli.plot import PlotError, plot, read_run
+from walker_ros.deployment.models import model_path
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.learning.evolution import EvolvedPolicy
 from walker_ros.learning.training import train_tabular
 from walker_ros.robot.walker_env import make_env
 
@@ -55,6 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="a TD3 training folder (episodes.csv, evals.csv) to plot",
     )
+    parser.add_argument(
+        "--ga-episodes",
+        type=int,
+        default=100,
+        help="episodes to evaluate the shipped genetic algorithm's model (default: 100)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of every experiment")
 
 
@@ -88,6 +97,10 @@ def main(args: argparse.Namespace) -> int:
     results["td3"] = evaluate(load_act("td3", "nominal"), args.td3_episodes, args.seed).summary()
     if args.td3_run is not None:
         _plot(args.td3_run, out / "td3.png", "TD3: training episodes and evaluations")
+    # The paper's future work, "Genetic Algorithms" among it: the shipped model and its budget.
+    progress(f"genetic algorithm: evaluating the shipped model over {args.ga_episodes} episodes")
+    results["ga"] = evaluate(load_act("ga"), args.ga_episodes, args.seed).summary()
+    results["ga"]["training"] = EvolvedPolicy.record(model_path("ga"))
     (out / "results.json").write_text(json.dumps(results, indent=2))
 
     print(f"{'experiment':<34} {'paper':>9} {'max':>8}   walker_ros mean, max (fall rate)")
@@ -100,6 +113,14 @@ def main(args: argparse.Namespace) -> int:
         r = results[key]
         ours = f"{r['mean']:9.2f} {r['max']:8.2f} ({r['fall_rate']:.0%}, {r['episodes']} ep)"
         print(_row(name, ours, key))
+    r, t = results["ga"], results["ga"]["training"]
+    budget = f"{t['generation'] + 1} generations, {t['env_steps']:,} env steps"
+    budget += f", {t['wall_s'] / 3600:.1f} h"
+    print(
+        f"{'Genetic algorithm (shipped ga.npz)':<34} {'-':>9} {'-':>8}   {r['mean']:9.2f} "
+        f"{r['max']:8.2f} ({r['fall_rate']:.0%}, {r['episodes']} ep)   (paper: future work; "
+        f"trained {budget})"
+    )
     for key, name in (
         ("mc", "Monte Carlo (training episodes)"),
         ("qlearning", "Q-learning (training episodes)"),

@@ -422,6 +422,7 @@ def train_evolution(
         return np.concatenate([r[0] for r in results]), sum(r[1] for r in results)
 
     shares: dict[str, int] = {}
+    nodes_seen: set[str] = set()
     try:
         while evolution.generation < config.generations and not should_stop():
             try:
@@ -444,6 +445,9 @@ def train_evolution(
                 "nodes": " ".join(f"{node}:{n}" for node, n in sorted(shares.items())),
             }
             generations_log.write(row)
+            if set(shares) != nodes_seen:  # the first generation, and when a node joins or leaves
+                nodes_seen = set(shares)
+                log(f"generation {generation.index}: candidates per node {row['nodes']}")
             if on_generation is not None:
                 on_generation(row)
             bar.update(1)
