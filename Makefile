@@ -9,7 +9,7 @@ TF2_MSGS_SRC := $(wildcard interfaces/tf2_msgs/*.* interfaces/tf2_msgs/msg/*)
 
 .PHONY: demo test check lint bench clean test-under-load stress-stops
 
-$(STAMP): requirements.txt requirements-dev.txt setup.py $(TF2_MSGS_SRC)
+$(STAMP): requirements.txt requirements-dev.txt setup.py walker_ros/executables.py $(TF2_MSGS_SRC)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .

@@ -24,8 +24,8 @@ from walker_ros.learning.evolution import (
     TanhNet,
     centred_ranks,
     play,
-    train_evolution,
 )
+from walker_ros.learning.training import train_evolution
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
 

@@ -151,8 +151,8 @@ def test_an_unknown_policy_or_model_name_says_which_exist(tmp_path):
     from walker_ros.deployment.policies import load_act
     from walker_ros.errors import ModelError
 
-    with pytest.raises(ValueError, match="unknown policy 'ga': choose from td3, qlearning, mc"):
-        load_act("ga")
+    with pytest.raises(ValueError, match="unknown policy 'lstm': choose from td3, qlearning, mc"):
+        load_act("lstm")
     with pytest.raises(ModelError, match=r"shipped td3 models: robust, nominal, hardcore\)"):
         load_act("td3", "robustt")
     with pytest.raises(ModelError, match=r"shipped qlearning models: nominal\)"):

@@ -10,6 +10,7 @@ EXECUTABLES = {
     "qlearning_policy": "walker_ros.nodes.policy:qlearning_main",
     "mc_policy": "walker_ros.nodes.policy:mc_main",
     "ga_policy": "walker_ros.nodes.policy:ga_main",
+    "dqn_policy": "walker_ros.nodes.policy:dqn_main",
     "trainer": "walker_ros.nodes.trainer:main",
     "recorder": "walker_ros.nodes.recorder:main",
 }

@@ -11,7 +11,7 @@ from walker_ros.contract import Act
 from walker_ros.deployment.models import model_path
 from walker_ros.errors import ModelError
 
-POLICIES = ("td3", "qlearning", "mc", "ga", "random", "onnx")
+POLICIES = ("td3", "qlearning", "mc", "ga", "dqn", "random", "onnx")
 
 
 def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act:
@@ -53,6 +53,10 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
             raise ModelError(f"{path}: {err}") from None
         actor = NumpyActor(agent.actor)
         return HistoryAct(actor, length) if length else actor
+    if policy == "dqn":
+        from walker_ros.learning.dqn import GreedyPolicy
+
+        return GreedyPolicy.load(path)
     if policy == "ga":
         from walker_ros.learning.evolution import EvolvedPolicy
 

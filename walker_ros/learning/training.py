@@ -1,5 +1,6 @@
-"""The TD3 training loop over any Gymnasium Env: CSV logs, periodic evaluation, atomic
-checkpoints and resume. No ROS: the trainer node hands it a local env or one over topics."""
+"""The training loops: TD3 over any Gymnasium Env, the tabular learners, the genetic algorithm
+and the DQN. CSV logs, periodic evaluation, atomic checkpoints and resume. No ROS: the trainer
+node hands them a local env, one over topics, or a fan-out for the fitness."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import dataclasses
 import json
 import sys
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +20,16 @@ from tqdm import tqdm
 
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
-from walker_ros.learning.collection import Exploration, InlineCollector, WorkerCollector
+from walker_ros.evaluation.fanout import Fanout, this_node
+from walker_ros.learning.collection import EnvSpec, Exploration, InlineCollector, WorkerCollector
+from walker_ros.learning.dqn import DQN, DQNConfig, GreedyPolicy
+from walker_ros.learning.evolution import (
+    Evolution,
+    EvolutionConfig,
+    EvolvedPolicy,
+    atomic_savez,
+    play,
+)
 from walker_ros.learning.hardware import (
     choose_compile,
     choose_device,
@@ -538,3 +549,270 @@ def train_tabular(
     model = out / "model.npz"
     agent.save(model)
     return model
+
+
+GENERATION_FIELDS = (
+    "generation",
+    "env_steps",
+    "best",
+    "mean",
+    "median",
+    "worst",
+    "wall_s",
+    "steps_per_s",
+    "nodes",
+)
+GENERATION_EVAL_FIELDS = ("generation", "env_steps", "mean", "std", "min", "max", "wall_s")
+DQN_EPISODE_FIELDS = (*EPISODE_FIELDS, "loss")
+
+
+class _Stopped(Exception):
+    """A stop arrived mid-generation: the generation is dropped, the checkpoint before it kept."""
+
+
+def _play_on_node(spec, net, candidates, seeds, fall_reward, stall_steps):
+    """`play`, and the node (Ray node address or host name) that ran it."""
+    return (*play(spec, net, candidates, seeds, fall_reward, stall_steps), this_node())
+
+
+def train_evolution(
+    config: EvolutionConfig,
+    out_dir: str | Path,
+    fan=None,
+    log: Callable[[str], None] = print,
+    on_generation: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> Evolution:
+    """Evolve until config.generations or should_stop(), resuming from OUT/checkpoint.npz.
+
+    Each generation's candidates are played by `fan` (a walker_ros.evaluation.fanout.Fanout:
+    in process, or one Ray task per candidate) and logged to OUT/generations.csv with each
+    node's share; every eval_interval generations the network to ship is evaluated as
+    `walker-ros evaluate` does (OUT/evals.csv) and the best kept (best.npz); final.npz at the
+    end. A stop drops the generation in progress: the checkpoint holds the one before.
+    """
+    fan = fan or Fanout(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    evolution = Evolution(config)
+    checkpoint = out / "checkpoint.npz"
+    if checkpoint.exists():
+        try:
+            with np.load(checkpoint, allow_pickle=False) as data:
+                state = {k: data[k] for k in data.files}
+            evolution.load_state(state)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, ModelError) as err:
+            raise ModelError(f"{checkpoint}: not this run's checkpoint ({err})") from None
+        log(f"resumed from {checkpoint} at generation {evolution.generation}")
+    (out / "config.json").write_text(
+        json.dumps({"evolution": dataclasses.asdict(config)}, indent=2)
+    )
+    generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS)
+    evals_log = CsvLog(out / "evals.csv", GENERATION_EVAL_FIELDS)
+    best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
+    # wall_s counts on from the run's earlier processes: the whole run's training time.
+    earlier = read_csv(out / "generations.csv")
+    wall_before = float(earlier[-1]["wall_s"]) if earlier else 0.0
+    spec = EnvSpec(config.hardcore, dict(config.conditions))
+    # Evaluations run the conditions as they end: a terrain_difficulty at nominal.
+    spans = {n: v for n, v in config.conditions.items() if n not in EASING_CONDITIONS}
+    start, start_steps = time.perf_counter(), evolution.env_steps
+    bar = tqdm(total=config.generations, initial=evolution.generation, unit="gen", disable=None)
+
+    def fitness(candidates: np.ndarray, seeds: list[int]) -> tuple[np.ndarray, int]:
+        def check(index: int, result) -> None:
+            if should_stop():
+                raise _Stopped
+
+        pieces = [
+            (
+                spec,
+                evolution.net,
+                candidates[i : i + 1],
+                seeds,
+                config.fall_reward,
+                config.stall_steps,
+            )
+            for i in range(len(candidates))
+        ]
+        names = [f"generation {evolution.generation} candidate {i}" for i in range(len(pieces))]
+        results = fan.map(_play_on_node, pieces, on_result=check, names=names)
+        shares.clear()
+        for _, _, node in results:
+            shares[node] = shares.get(node, 0) + 1
+        return np.concatenate([r[0] for r in results]), sum(r[1] for r in results)
+
+    shares: dict[str, int] = {}
+    nodes_seen: set[str] = set()
+    try:
+        while evolution.generation < config.generations and not should_stop():
+            try:
+                generation = evolution.step(fitness)
+            except _Stopped:
+                break
+            atomic_savez(checkpoint, **evolution.state())
+            wall = wall_before + time.perf_counter() - start
+            row = {
+                "generation": generation.index,
+                "env_steps": evolution.env_steps,
+                "best": round(float(generation.fitness.max()), 3),
+                "mean": round(float(generation.fitness.mean()), 3),
+                "median": round(float(np.median(generation.fitness)), 3),
+                "worst": round(float(generation.fitness.min()), 3),
+                "wall_s": round(wall, 1),
+                "steps_per_s": round(
+                    (evolution.env_steps - start_steps) / max(time.perf_counter() - start, 1e-9), 1
+                ),
+                "nodes": " ".join(f"{node}:{n}" for node, n in sorted(shares.items())),
+            }
+            generations_log.write(row)
+            if set(shares) != nodes_seen:  # the first generation, and when a node joins or leaves
+                nodes_seen = set(shares)
+                log(f"generation {generation.index}: candidates per node {row['nodes']}")
+            if on_generation is not None:
+                on_generation(row)
+            bar.update(1)
+            if config.eval_interval and evolution.generation % config.eval_interval == 0:
+                policy = EvolvedPolicy(evolution.net, generation.shipped)
+                summary = evaluate(
+                    policy,
+                    config.eval_episodes,
+                    config.eval_seed,
+                    config.hardcore,
+                    conditions=Conditions.parse(spans),
+                ).summary()
+                evals_log.write(
+                    {"generation": generation.index, "env_steps": evolution.env_steps}
+                    | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+                    | {"wall_s": round(wall_before + time.perf_counter() - start, 1)}
+                )
+                log(
+                    f"generation {generation.index}: eval mean {summary['mean']:.1f} "
+                    f"+- {summary['std']:.1f}"
+                )
+                bar.set_postfix_str(f"eval {summary['mean']:.1f}")
+                if summary["mean"] > best_mean:
+                    best_mean = summary["mean"]
+                    policy.save(
+                        out / "best.npz",
+                        generation=generation.index,
+                        env_steps=evolution.env_steps,
+                        wall_s=row["wall_s"],
+                        eval_mean=summary["mean"],
+                        eval_episodes=config.eval_episodes,
+                    )
+        if evolution.generation >= config.generations:
+            EvolvedPolicy(evolution.net, evolution.shipped).save(
+                out / "final.npz",
+                generation=evolution.generation - 1,
+                env_steps=evolution.env_steps,
+            )
+    finally:
+        bar.close()
+        generations_log.close()
+        evals_log.close()
+    return evolution
+
+
+def train_dqn(
+    spec: EnvSpec,
+    config: DQNConfig,
+    out_dir: str | Path,
+    total_steps: int,
+    seed: int = 0,
+    eval_interval: int = 20_000,
+    eval_episodes: int = 10,
+    checkpoint_interval: int = 20_000,
+    log: Callable[[str], None] = print,
+    on_episode: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] = lambda: False,
+    eval_seed: int = 1_000_000,
+) -> DQN:
+    """Learn until total_steps or should_stop(), resuming from OUT/checkpoint.pt; the best
+    evaluated policy is OUT/best.pt, the last OUT/final.pt when the steps are done."""
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    env = spec()
+    agent = DQN(env.observation_space.shape[0], env.action_space.shape[0], config, seed)
+    step = episode = 0
+    checkpoint = out / "checkpoint.pt"
+    if checkpoint.exists():
+        state = load_tensors(checkpoint)
+        try:
+            agent.load_training_state(state["agent"])
+        except (ModelError, KeyError, RuntimeError) as err:
+            raise ModelError(f"{checkpoint}: not this run's checkpoint ({err})") from None
+        step, episode = int(state["step"]), int(state["episode"])
+        log(f"resumed from {checkpoint} at step {step}, episode {episode}")
+    (out / "config.json").write_text(json.dumps({"dqn": dataclasses.asdict(config)}, indent=2))
+    episodes_log = CsvLog(out / "episodes.csv", DQN_EPISODE_FIELDS)
+    evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
+    best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
+    start, start_step = time.perf_counter(), step
+
+    def save_checkpoint() -> None:
+        save_tensors(
+            {"agent": agent.training_state(), "step": step, "episode": episode}, checkpoint
+        )
+
+    try:
+        while step < total_steps and not should_stop():
+            obs, _ = env.reset(seed=seed + episode)  # a resumed run starts its next episode anew
+            total, length, losses, done = 0.0, 0, [], False
+            while not done and step < total_steps and not should_stop():
+                fraction = min(1.0, step / max(1, config.epsilon_steps))
+                epsilon = config.epsilon_start + fraction * (
+                    config.epsilon_end - config.epsilon_start
+                )
+                bins = agent.act(obs, epsilon if step >= config.learning_starts else 1.0)
+                next_obs, reward, terminated, truncated, _ = env.step(agent.levels[bins])
+                total += reward
+                fell = terminated and reward == FALL_REWARD
+                if fell and config.fall_reward is not None:
+                    reward = config.fall_reward
+                agent.add(obs, bins, reward, next_obs, terminated)
+                obs, step, length = next_obs, step + 1, length + 1
+                done = terminated or truncated
+                if step >= config.learning_starts:
+                    losses.append(agent.update())
+                if eval_interval and step % eval_interval == 0:
+                    policy = GreedyPolicy(agent.policy_state())
+                    summary = evaluate(policy, eval_episodes, eval_seed, spec.hardcore).summary()
+                    evals_log.write(
+                        {"step": step, "episode": episode}
+                        | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+                        | {"wall_s": round(time.perf_counter() - start, 1)}
+                    )
+                    log(f"step {step}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
+                    if summary["mean"] > best_mean:
+                        best_mean = summary["mean"]
+                        save_tensors(agent.policy_state(), out / "best.pt")
+                if step % checkpoint_interval == 0:
+                    save_checkpoint()
+            if not done:  # stopped or out of steps mid-episode: it is not logged
+                break
+            wall = time.perf_counter() - start
+            outcome = "fell" if fell else "finished" if terminated else "time_limit"
+            row = {
+                "episode": episode,
+                "step": step,
+                "return": round(total, 3),
+                "length": length,
+                "outcome": outcome,
+                "wall_s": round(wall, 1),
+                "steps_per_s": round((step - start_step) / max(wall, 1e-9), 1),
+                "loss": round(float(np.mean(losses)), 5) if losses else "",
+            }
+            episodes_log.write(row)
+            if on_episode is not None:
+                on_episode(row)
+            episode += 1
+    finally:
+        save_checkpoint()
+        if step >= total_steps:
+            save_tensors(agent.policy_state(), out / "final.pt")
+        episodes_log.close()
+        evals_log.close()
+        env.close()
+    return agent

@@ -14,7 +14,7 @@ from std_msgs.msg import Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.contract import Act
-from walker_ros.deployment.models import default_model
+from walker_ros.deployment.models import SHIPPED, default_model
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
@@ -215,7 +215,7 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
         if policy == "random":  # declared, so a model given is an error, not ignored
             model = declare(node, "model", "", "none: random actions take no model")
         else:
-            default = "" if policy == "onnx" else str(default_model(policy))
+            default = str(default_model(policy)) if policy in SHIPPED else ""
             model = declare(node, "model", default, "model file (default: the shipped one)")
         try:
             act = load_act(policy, model, seed)
@@ -240,3 +240,4 @@ td3_main = _main("td3")
 qlearning_main = _main("qlearning")
 mc_main = _main("mc")
 ga_main = _main("ga")
+dqn_main = _main("dqn")

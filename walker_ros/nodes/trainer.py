@@ -24,7 +24,7 @@ from walker_ros.nodes.spin import StartupError, run
 from walker_ros.robot.command_history import HistoryObservation
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 
-ALGORITHMS = ("td3", "qlearning", "mc", "ga")
+ALGORITHMS = ("td3", "qlearning", "mc", "ga", "dqn")
 SOURCES = ("local", "ros")
 
 
@@ -175,6 +175,7 @@ class TrainerNode(Node):
             minimum=0,
         )
         self._declare_ga(declare_)
+        self._declare_dqn(declare_)
         # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
         self.conditions = declare_conditions(self)
         self.evolution = self._evolution_config() if self.algorithm == "ga" else None
@@ -252,6 +253,32 @@ class TrainerNode(Node):
             "address", "", "ga: a Ray cluster's head HOST:PORT (default: $RAY_ADDRESS)"
         )
 
+    def _declare_dqn(self, declare_) -> None:
+        """The dqn.* parameters (DQNConfig's defaults); the steps, buffer, learning_starts,
+        fall_reward, intervals and conditions are the trainer's own."""
+        with stopping.deferred():  # a start-up signal inside torch's C++ import aborts it
+            from walker_ros.learning.dqn import DQNConfig
+
+        recipe = DQNConfig()
+        self.dqn = {
+            "bins": declare_("dqn.bins", recipe.bins, "torque levels per joint", minimum=2),
+            "hidden": declare_("dqn.hidden", list(recipe.hidden), "the trunk's two widths"),
+            "dueling": declare_("dqn.dueling", recipe.dueling, "value + advantage heads"),
+            "double": declare_("dqn.double", recipe.double, "double-Q targets"),
+            "learning_rate": declare_(
+                "dqn.learning_rate", recipe.learning_rate, "Adam's step", minimum=0.0
+            ),
+            "batch_size": declare_("dqn.batch_size", recipe.batch_size, "minibatch", minimum=1),
+            "epsilon_steps": declare_(
+                "dqn.epsilon_steps",
+                recipe.epsilon_steps,
+                "env steps over which epsilon falls from 1 to 0.05",
+                minimum=1,
+            ),
+        }
+        if len(self.dqn["hidden"]) != 2 or min(self.dqn["hidden"]) < 1:
+            raise StartupError(f"dqn.hidden must be two positive widths, got {self.dqn['hidden']}")
+
     def _evolution_config(self):
         from walker_ros.learning.evolution import EvolutionConfig
 
@@ -312,6 +339,8 @@ class TrainerNode(Node):
         out = Path(self.output)
         if self.algorithm == "ga":
             return self._train_ga(out, stopped)
+        if self.algorithm == "dqn":
+            return self._train_dqn(out, stopped)
         if self.algorithm == "td3" and self.source == "local":  # the env is built where it runs
             model = self._train_td3(self.env_spec(), out, stopped)
         else:
@@ -389,7 +418,9 @@ class TrainerNode(Node):
         """Neuroevolution with its fitness fanned out (in process, a local Ray or a cluster);
         OUTPUT/model.npz is the best evaluated network, else the last."""
         from walker_ros.evaluation.fanout import Fanout, FanoutError
-        from walker_ros.learning.evolution import train_evolution
+
+        with stopping.deferred():  # the training loops import torch
+            from walker_ros.learning.training import train_evolution
 
         if self.source != "local":
             raise StartupError("ga plays its candidates in its own envs or Ray tasks: source local")
@@ -402,6 +433,42 @@ class TrainerNode(Node):
             raise StartupError(str(err)) from None
         model = out / "model.npz"
         for chosen in (out / "best.npz", out / "final.npz"):
+            if chosen.exists():
+                shutil.copyfile(chosen, model)
+                break
+        return model
+
+    def _train_dqn(self, out: Path, stopped: Callable[[], bool]) -> Path:
+        """The branching DQN in this process; OUTPUT/model.pt is the best evaluated policy."""
+        from walker_ros.learning.dqn import DQNConfig
+        from walker_ros.learning.training import train_dqn
+
+        if self.source != "local":
+            raise StartupError("dqn steps its own env: source local")
+        config = DQNConfig(
+            **self.dqn | {"hidden": tuple(self.dqn["hidden"])},
+            buffer_size=self.buffer_size,
+            learning_starts=self.learning_starts,
+            fall_reward=None if self.fall_reward == FALL_REWARD else self.fall_reward,
+        )
+        try:
+            train_dqn(
+                self.env_spec(),
+                config,
+                out,
+                self.total_steps,
+                seed=self.seed,
+                eval_interval=self.eval_interval,
+                eval_episodes=self.eval_episodes,
+                checkpoint_interval=self.checkpoint_interval,
+                log=self.get_logger().info,
+                on_episode=self.publish_progress,
+                should_stop=stopped,
+            )
+        except ModelError as err:  # an unusable checkpoint in `output`
+            raise StartupError(str(err)) from None
+        model = out / "model.pt"
+        for chosen in (out / "best.pt", out / "final.pt"):
             if chosen.exists():
                 shutil.copyfile(chosen, model)
                 break
