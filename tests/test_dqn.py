@@ -25,7 +25,9 @@ from walker_ros.learning.training import train_dqn
 from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.testing import next_domain_id
 
-SMALL = DQNConfig(hidden=(32, 32), batch_size=32, buffer_size=2_000, learning_starts=100)
+SMALL = DQNConfig(
+    bins=11, hidden=(32, 32), batch_size=32, buffer_size=2_000, learning_starts=100, update_every=1
+)
 
 
 def test_each_joint_has_a_head_of_bins_around_its_state_value():

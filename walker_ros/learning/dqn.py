@@ -26,8 +26,8 @@ FORMAT = "walker_ros.dqn/1"  # the policy file's kind, checked on load
 
 @dataclass
 class DQNConfig:
-    bins: int = 11
-    """Torque levels per joint, evenly from -1 to 1."""
+    bins: int = 25
+    """Torque levels per joint, evenly from -1 to 1 (Tianshou's branching DQN: 25)."""
     hidden: tuple[int, int] = (256, 256)
     dueling: bool = True
     """Each branch is a state value plus advantages (else plain Q outputs)."""
@@ -38,6 +38,8 @@ class DQNConfig:
     batch_size: int = 128
     buffer_size: int = 200_000
     learning_starts: int = 10_000
+    update_every: int = 8
+    """Env steps per gradient step (Tianshou's branching DQN on BipedalWalker: 16)."""
     tau: float = 0.005
     """Polyak step of the target net after each update."""
     epsilon_start: float = 1.0

@@ -774,7 +774,7 @@ def train_dqn(
                 agent.add(obs, bins, reward, next_obs, terminated)
                 obs, step, length = next_obs, step + 1, length + 1
                 done = terminated or truncated
-                if step >= config.learning_starts:
+                if step >= config.learning_starts and step % config.update_every == 0:
                     losses.append(agent.update())
                 if eval_interval and step % eval_interval == 0:
                     policy = GreedyPolicy(agent.policy_state())

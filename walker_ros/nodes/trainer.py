@@ -269,6 +269,9 @@ class TrainerNode(Node):
                 "dqn.learning_rate", recipe.learning_rate, "Adam's step", minimum=0.0
             ),
             "batch_size": declare_("dqn.batch_size", recipe.batch_size, "minibatch", minimum=1),
+            "update_every": declare_(
+                "dqn.update_every", recipe.update_every, "env steps per update", minimum=1
+            ),
             "epsilon_steps": declare_(
                 "dqn.epsilon_steps",
                 recipe.epsilon_steps,
