@@ -384,7 +384,16 @@ def make_node(ros, executable: str, tmp_path: Path):
     if executable == "trainer":
         return ros.add(TrainerNode)
     policy = executable.removesuffix("_policy")
-    return ros.add(policy_node, make_act=policy_act(policy), name=executable)
+    overrides = []
+    if policy == "dqn":  # no shipped model yet: an untrained one
+        from walker_ros.learning.dqn import DQN, DQNConfig
+        from walker_ros.learning.td3 import save_tensors
+
+        save_tensors(DQN(24, 4, DQNConfig(buffer_size=1)).policy_state(), tmp_path / "dqn.pt")
+        overrides = [Parameter("model", value=str(tmp_path / "dqn.pt"))]
+    return ros.add(
+        policy_node, make_act=policy_act(policy), name=executable, parameter_overrides=overrides
+    )
 
 
 def node_problems(commands, declared: dict[str, set[str]]) -> list[str]:
@@ -626,7 +635,7 @@ def test_every_ros_parameter_in_the_docs_is_declared(ros, tmp_path):
 def test_every_launch_argument_in_the_docs_is_declared():
     walk = launch_arguments("walk.launch.py")
     assert {"policy", "model", "real_time_factor", "record", "rviz"} <= set(walk)
-    assert walk["policy"] == ("td3", "qlearning", "mc", "random")
+    assert walk["policy"] == ("td3", "qlearning", "mc", "ga", "dqn", "random")
     problems = launch_problems([*doc_commands(), *doc_inline_commands()])
     assert not problems, "launch arguments not declared:\n" + "\n".join(problems)
 

@@ -148,7 +148,9 @@ class EvolvedPolicy:
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta, params = json.loads(str(data["meta"])), data["params"]
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        except KeyError:  # an npz or a zip (a torch file) without the layout: another learner's
+            raise ModelError(f"{path}: not a walker_ros evolved (ga) policy") from None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
             raise ModelError(f"{path}: not a walker_ros evolved (ga) policy ({err})") from None
         if meta.get("format") != FORMAT:
             raise ModelError(f"{path}: not a walker_ros evolved (ga) policy")
