@@ -12,6 +12,7 @@ trainer:
     learning_starts: 10000
     fall_reward: -10.0
     checkpoint_interval: 50000
+    snapshot_interval: 50000  # kept for model selection
     eval_interval: 50000
     eval_episodes: 10
     dqn:

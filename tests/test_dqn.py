@@ -73,6 +73,7 @@ def test_a_stopped_run_resumes_its_steps_buffer_and_logs(tmp_path):
         return len(asked) > 300
 
     kwargs = dict(eval_interval=0, checkpoint_interval=10_000, log=lambda _: None)
+    kwargs |= {"snapshot_interval": 250}
     first = train_dqn(EnvSpec(), SMALL, tmp_path, 600, should_stop=after_300_steps, **kwargs)
     stopped_at = first.size
     resumed = train_dqn(EnvSpec(), SMALL, tmp_path, 600, **kwargs)
@@ -80,7 +81,10 @@ def test_a_stopped_run_resumes_its_steps_buffer_and_logs(tmp_path):
     with (tmp_path / "episodes.csv").open() as f:
         episodes = [int(r["episode"]) for r in csv.DictReader(f)]
     assert episodes == list(range(len(episodes)))
-    assert (tmp_path / "final.pt").exists()
+    assert GreedyPolicy.record(tmp_path / "final.pt")["step"] == 600
+    snapshots = sorted(p.name for p in (tmp_path / "snapshots").iterdir())
+    assert snapshots == ["dqn_0000250.pt", "dqn_0000500.pt"]
+    assert load_act("dqn", tmp_path / "snapshots" / "dqn_0000500.pt")(np.zeros(24)).shape == (4,)
 
 
 def test_a_checkpoint_of_other_settings_is_one_error(tmp_path):

@@ -3,8 +3,8 @@
 Random control, Monte Carlo and Q-learning are rerun from scratch (sizes are flags; the
 defaults are the paper's 1000 episodes); TD3 is the shipped nominal model (td3.pt, trained on
 the plain env as the paper's) evaluated as the paper did (25 episodes), plus its training
-run's record when given. The genetic algorithm, the paper's future work, is its shipped model
-(ga.npz) with the budget it was trained in. Learning curves go to PNGs like the
+run's record when given. The genetic algorithm and the DQN, the paper's future work, are their
+shipped models with the budgets they were trained in. Learning curves go to PNGs like the
 paper's figures 5-8.
 """
 
@@ -19,9 +19,16 @@ from walker_ros.cli.plot import PlotError, plot, read_run
 from walker_ros.deployment.models import model_path
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
+from walker_ros.learning.dqn import GreedyPolicy
 from walker_ros.learning.evolution import EvolvedPolicy
 from walker_ros.learning.training import train_tabular
 from walker_ros.robot.walker_env import make_env
+
+# The learners the paper named as future work that walker_ros ships: row name, file record.
+FUTURE_WORK = {
+    "ga": ("Genetic algorithm (shipped ga.npz)", EvolvedPolicy.record),
+    "dqn": ("DQN (shipped dqn.pt)", GreedyPolicy.record),
+}
 
 # Seed paper, tables 1-5 (mean and max return).
 PAPER = {
@@ -59,10 +66,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a TD3 training folder (episodes.csv, evals.csv) to plot",
     )
     parser.add_argument(
-        "--ga-episodes",
+        "--future-episodes",
         type=int,
         default=100,
-        help="episodes to evaluate the shipped genetic algorithm's model (default: 100)",
+        help="episodes to evaluate each shipped model of the paper's future work: the genetic "
+        "algorithm, the DQN (default: 100)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of every experiment")
 
@@ -97,10 +105,12 @@ def main(args: argparse.Namespace) -> int:
     results["td3"] = evaluate(load_act("td3", "nominal"), args.td3_episodes, args.seed).summary()
     if args.td3_run is not None:
         _plot(args.td3_run, out / "td3.png", "TD3: training episodes and evaluations")
-    # The paper's future work, "Genetic Algorithms" among it: the shipped model and its budget.
-    progress(f"genetic algorithm: evaluating the shipped model over {args.ga_episodes} episodes")
-    results["ga"] = evaluate(load_act("ga"), args.ga_episodes, args.seed).summary()
-    results["ga"]["training"] = EvolvedPolicy.record(model_path("ga"))
+    # The paper's future work ("Deep Q-Learning, LSTMs, and Genetic Algorithms"): the shipped
+    # models and the budgets they were trained in.
+    for key, name in (("ga", "genetic algorithm"), ("dqn", "DQN")):
+        progress(f"{name}: evaluating the shipped model over {args.future_episodes} episodes")
+        results[key] = evaluate(load_act(key), args.future_episodes, args.seed).summary()
+        results[key]["training"] = FUTURE_WORK[key][1](model_path(key))
     (out / "results.json").write_text(json.dumps(results, indent=2))
 
     print(f"{'experiment':<34} {'paper':>9} {'max':>8}   walker_ros mean, max (fall rate)")
@@ -110,17 +120,13 @@ def main(args: argparse.Namespace) -> int:
         ("qlearning", "Q-learning (greedy)"),
         ("td3", "TD3 (shipped nominal)"),
     ):
-        r = results[key]
-        ours = f"{r['mean']:9.2f} {r['max']:8.2f} ({r['fall_rate']:.0%}, {r['episodes']} ep)"
-        print(_row(name, ours, key))
-    r, t = results["ga"], results["ga"]["training"]
-    budget = f"{t['generation'] + 1} generations, {t['env_steps']:,} env steps"
-    budget += f", {t['wall_s'] / 3600:.1f} h"
-    print(
-        f"{'Genetic algorithm (shipped ga.npz)':<34} {'-':>9} {'-':>8}   {r['mean']:9.2f} "
-        f"{r['max']:8.2f} ({r['fall_rate']:.0%}, {r['episodes']} ep)   (paper: future work; "
-        f"trained {budget})"
-    )
+        print(_row(name, _ours(results[key]), key))
+    for key, (name, _) in FUTURE_WORK.items():
+        budget = _budget(results[key]["training"])
+        print(
+            f"{name:<34} {'-':>9} {'-':>8}   {_ours(results[key])}   "
+            f"(paper: future work; trained {budget})"
+        )
     for key, name in (
         ("mc", "Monte Carlo (training episodes)"),
         ("qlearning", "Q-learning (training episodes)"),
@@ -129,6 +135,19 @@ def main(args: argparse.Namespace) -> int:
         print(_row(name, f"{t['mean']:9.2f} {t['max']:8.2f} ({t['episodes']} ep)", key))
     print(f"results: {out / 'results.json'}; curves: {out}/*.png")
     return 0
+
+
+def _ours(r: dict) -> str:
+    return f"{r['mean']:9.2f} {r['max']:8.2f} ({r['fall_rate']:.0%}, {r['episodes']} ep)"
+
+
+def _budget(record: dict) -> str:
+    """A shipped model's training budget from its file's record."""
+    if "generation" in record:
+        steps = f"{record['generation'] + 1} generations, {record['env_steps']:,} env steps"
+    else:
+        steps = f"{record['step']:,} env steps"
+    return f"{steps}, {record['wall_s'] / 60:.0f} min"
 
 
 def _training_summary(run: Path) -> dict:

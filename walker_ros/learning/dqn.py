@@ -95,6 +95,11 @@ class GreedyPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.bins[self.bin_indices(obs)]
 
+    @staticmethod
+    def record(path: str | Path) -> dict:
+        """What the file says of its training (step, wall_s)."""
+        return dict(load_tensors(path).get("record", {}))
+
     @classmethod
     def load(cls, path: str | Path) -> GreedyPolicy:
         """ModelError for a file that is not a DQN policy (another learner's included)."""

@@ -727,9 +727,11 @@ def train_dqn(
     on_episode: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] = lambda: False,
     eval_seed: int = 1_000_000,
+    snapshot_interval: int = 0,
 ) -> DQN:
     """Learn until total_steps or should_stop(), resuming from OUT/checkpoint.pt; the best
-    evaluated policy is OUT/best.pt, the last OUT/final.pt when the steps are done."""
+    evaluated policy is OUT/best.pt, the last OUT/final.pt when the steps are done, and every
+    snapshot_interval steps one is kept for model selection (OUT/snapshots/dqn_STEP.pt)."""
     torch.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -746,6 +748,8 @@ def train_dqn(
         step, episode = int(state["step"]), int(state["episode"])
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
     (out / "config.json").write_text(json.dumps({"dqn": dataclasses.asdict(config)}, indent=2))
+    earlier = read_csv(out / "episodes.csv")  # wall_s counts on across the run's processes
+    wall_before = float(earlier[-1]["wall_s"]) if earlier else 0.0
     episodes_log = CsvLog(out / "episodes.csv", DQN_EPISODE_FIELDS)
     evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
@@ -782,12 +786,23 @@ def train_dqn(
                     evals_log.write(
                         {"step": step, "episode": episode}
                         | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
-                        | {"wall_s": round(time.perf_counter() - start, 1)}
+                        | {"wall_s": round(wall_before + time.perf_counter() - start, 1)}
                     )
                     log(f"step {step}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
                     if summary["mean"] > best_mean:
                         best_mean = summary["mean"]
-                        save_tensors(agent.policy_state(), out / "best.pt")
+                        record = {
+                            "step": step,
+                            "wall_s": round(wall_before + time.perf_counter() - start, 1),
+                        }
+                        save_tensors(agent.policy_state() | {"record": record}, out / "best.pt")
+                if snapshot_interval and step % snapshot_interval == 0:
+                    record = {
+                        "step": step,
+                        "wall_s": round(wall_before + time.perf_counter() - start, 1),
+                    }
+                    state = agent.policy_state() | {"record": record}
+                    save_tensors(state, out / "snapshots" / f"dqn_{step:07d}.pt")
                 if step % checkpoint_interval == 0:
                     save_checkpoint()
             if not done:  # stopped or out of steps mid-episode: it is not logged
@@ -800,7 +815,7 @@ def train_dqn(
                 "return": round(total, 3),
                 "length": length,
                 "outcome": outcome,
-                "wall_s": round(wall, 1),
+                "wall_s": round(wall_before + wall, 1),
                 "steps_per_s": round((step - start_step) / max(wall, 1e-9), 1),
                 "loss": round(float(np.mean(losses)), 5) if losses else "",
             }
@@ -811,7 +826,8 @@ def train_dqn(
     finally:
         save_checkpoint()
         if step >= total_steps:
-            save_tensors(agent.policy_state(), out / "final.pt")
+            record = {"step": step, "wall_s": round(wall_before + time.perf_counter() - start, 1)}
+            save_tensors(agent.policy_state() | {"record": record}, out / "final.pt")
         episodes_log.close()
         evals_log.close()
         env.close()

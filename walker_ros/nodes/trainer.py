@@ -52,7 +52,7 @@ class TrainerNode(Node):
         self.snapshot_interval = declare_(
             "snapshot_interval",
             0,
-            "td3: env steps between kept actor snapshots (OUTPUT/snapshots); 0: none",
+            "td3, dqn: env steps between kept policy snapshots (OUTPUT/snapshots); 0: none",
             minimum=0,
         )
         self.eval_interval = declare_(
@@ -467,6 +467,7 @@ class TrainerNode(Node):
                 log=self.get_logger().info,
                 on_episode=self.publish_progress,
                 should_stop=stopped,
+                snapshot_interval=self.snapshot_interval,
             )
         except ModelError as err:  # an unusable checkpoint in `output`
             raise StartupError(str(err)) from None
