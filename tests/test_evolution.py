@@ -221,3 +221,15 @@ def test_ga_policy_with_another_learners_file_is_one_error_line():
     assert run.returncode == 2, run.stderr
     (line,) = run.stderr.strip().splitlines()
     assert line == f"error: {td3}: not a walker_ros evolved (ga) policy"
+
+
+def test_a_run_can_start_from_an_evolved_policy(tmp_path):
+    start = Evolution(tiny("ga", seed=7))
+    EvolvedPolicy(start.net, start.shipped).save(tmp_path / "start.npz")
+    for method in ("ga", "es"):
+        evolution = Evolution(tiny(method, init_policy=str(tmp_path / "start.npz")))
+        assert np.array_equal(evolution.shipped, start.shipped)
+        first = evolution.population[0] if method == "ga" else evolution.centre
+        assert np.array_equal(first, start.shipped)
+    with pytest.raises(ModelError, match="a 24-8-4 network, this run's is 24-16-4"):
+        Evolution(tiny("es", hidden=(16,), init_policy=str(tmp_path / "start.npz")))

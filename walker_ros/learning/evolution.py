@@ -69,6 +69,9 @@ class EvolutionConfig:
     """Generations between evaluations of the network the run would ship (0: none)."""
     eval_episodes: int = 10
     eval_seed: int = 1_000_000
+    init_policy: str | None = None
+    """An evolved policy file (ga.npz, best.npz) the run starts from instead of a random
+    network: the first generation's parent (ga) or centre (es). Its layout must be `hidden`."""
 
     def __post_init__(self):
         """ValueError for settings no run can take."""
@@ -233,6 +236,14 @@ class Evolution:
         self.config = config
         self.net = TanhNet(obs_dim, act_dim, tuple(config.hidden))
         first = self.net.initial(np.random.default_rng([config.seed, 0]))
+        if config.init_policy:
+            start = EvolvedPolicy.load(config.init_policy)
+            if start.net.sizes != self.net.sizes:
+                raise ModelError(
+                    f"{config.init_policy}: a {'-'.join(map(str, start.net.sizes))} network, "
+                    f"this run's is {'-'.join(map(str, self.net.sizes))}"
+                )
+            first = start.params.copy()
         self.generation = 0
         self.env_steps = 0
         if config.method == "ga":

@@ -236,6 +236,11 @@ class TrainerNode(Node):
             "hidden": declare_(
                 "ga.hidden", list(recipe.hidden), "hidden layer widths of the tanh network"
             ),
+            "init_policy": declare_(
+                "ga.init_policy",
+                "",
+                "an evolved policy file (or a shipped name) the run starts from; empty: random",
+            ),
             "eval_interval": declare_(
                 "ga.eval_interval",
                 recipe.eval_interval,
@@ -287,6 +292,12 @@ class TrainerNode(Node):
 
         ga = dict(self.ga)
         fall_reward = ga.pop("fall_reward")
+        try:
+            ga["init_policy"] = (
+                str(model_path("ga", ga["init_policy"])) if ga["init_policy"] else None
+            )
+        except ModelError as err:  # neither a file nor a shipped name
+            raise StartupError(str(err)) from None
         try:
             return EvolutionConfig(
                 **ga | {"hidden": tuple(ga["hidden"])},
