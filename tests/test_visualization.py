@@ -295,6 +295,20 @@ def test_plot_without_evaluations_draws_the_training_curve(tmp_path):
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_plot_draws_a_genetic_algorithms_generations(tmp_path, capsys):
+    from walker_ros.learning.evolution import EvolutionConfig
+    from walker_ros.learning.training import train_evolution
+
+    config = EvolutionConfig(population=4, elite=2, generations=3, hidden=(8,), stall_steps=20,
+                             eval_interval=2, eval_episodes=1)  # fmt: skip
+    train_evolution(config, tmp_path / "ga", log=lambda _: None)
+    out = tmp_path / "ga.png"
+    assert cli.main(["plot", str(tmp_path / "ga"), str(out)]) == 0
+    assert "(3 generations)" in capsys.readouterr().out
+    with PilImage.open(out) as png:
+        assert png.format == "PNG" and png.size == (900, 500)
+
+
 @pytest.mark.parametrize("missing", ["dir", "episodes.csv"])
 def test_plot_missing_input_is_one_line_error(tmp_path, capsys, missing):
     run = tmp_path / "run"

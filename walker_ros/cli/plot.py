@@ -1,4 +1,5 @@
-"""`walker-ros plot TRAIN_DIR OUT.png`: learning curves of a training run, from its CSV logs.
+"""`walker-ros plot TRAIN_DIR OUT.png`: learning curves of a training run, from its CSV logs
+(a genetic algorithm's run: fitness by generation, from generations.csv).
 
 Draws what the seed paper's figures 5-8 show: the average score over the past 10 episodes
 after every 10 episodes (figures 5, 6), every episode's score (figure 8), and the evaluation
@@ -74,6 +75,10 @@ def main(args: argparse.Namespace) -> int:
         if args.window < 1 or args.every < 1 or args.dpi < 1:
             raise PlotError("--window, --every and --dpi must be >= 1")
         train_dir = Path(args.train_dir)
+        if (train_dir / "generations.csv").is_file():  # a neuroevolution run
+            generations = plot_generations(train_dir, Path(args.out), args.title, args.dpi)
+            print(f"wrote {args.out} ({generations} generations)")
+            return 0
         curves = read_run(train_dir)
         title = args.title if args.title is not None else default_title(curves, train_dir.name)
         plot(curves, Path(args.out), args.x, args.window, args.every, title, args.dpi)
@@ -211,6 +216,46 @@ def plot(
         fig.savefig(out, format="png")
     except OSError as err:
         raise PlotError(f"cannot write {out}: {err}") from None
+
+
+def plot_generations(train_dir: Path, out: Path, title: str | None = None, dpi: int = 100) -> int:
+    """A neuroevolution run's fitness by generation (best, median, mean) over its
+    evaluations; returns the generations drawn."""
+    from matplotlib.figure import Figure
+
+    fields = ("generation", "env_steps", "best", "mean", "median")
+    rows = _read_csv(train_dir / "generations.csv", fields)
+    if not rows:
+        raise PlotError(f"{train_dir / 'generations.csv'} has no generations yet")
+    evals = []
+    if (train_dir / "evals.csv").exists():
+        evals = _read_csv(train_dir / "evals.csv", ("generation", "mean", "min", "max"))
+    column = {name: np.array([float(r[name]) for r in rows]) for name in fields}
+    fig = Figure(figsize=(9, 5), dpi=dpi, layout="constrained")
+    axes = fig.subplots()
+    generation = column["generation"]
+    axes.plot(generation, column["best"], color="tab:green", label="best candidate")
+    axes.plot(generation, column["median"], color="tab:blue", label="median candidate")
+    axes.plot(generation, column["mean"], color="tab:gray", alpha=0.6, label="mean candidate")
+    if evals:
+        ex = np.array([float(r["generation"]) for r in evals])
+        low, high = (np.array([float(r[k]) for r in evals]) for k in ("min", "max"))
+        axes.fill_between(ex, low, high, color="tab:orange", alpha=0.2, label="evaluation min-max")
+        axes.plot(ex, [float(r["mean"]) for r in evals], "-o", color="tab:orange", markersize=3,
+                  label="evaluation mean (the network to ship)")  # fmt: skip
+    axes.axhline(SOLVED, color="black", linestyle=":", linewidth=1, label="solved (300)")
+    axes.set_xlabel("generation")
+    axes.set_ylabel("return")
+    steps = int(column["env_steps"][-1])
+    fig.suptitle(title or f"{train_dir.name}: {len(rows)} generations, {steps:,} env steps")
+    axes.legend(loc="lower right", fontsize="small")
+    axes.grid(alpha=0.3)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, format="png")
+    except OSError as err:
+        raise PlotError(f"cannot write {out}: {err}") from None
+    return len(rows)
 
 
 def default_title(curves: Curves, name: str) -> str:
