@@ -384,16 +384,7 @@ def make_node(ros, executable: str, tmp_path: Path):
     if executable == "trainer":
         return ros.add(TrainerNode)
     policy = executable.removesuffix("_policy")
-    overrides = []
-    if policy == "dqn":  # no shipped model yet: an untrained one
-        from walker_ros.learning.dqn import DQN, DQNConfig
-        from walker_ros.learning.td3 import save_tensors
-
-        save_tensors(DQN(24, 4, DQNConfig(buffer_size=1)).policy_state(), tmp_path / "dqn.pt")
-        overrides = [Parameter("model", value=str(tmp_path / "dqn.pt"))]
-    return ros.add(
-        policy_node, make_act=policy_act(policy), name=executable, parameter_overrides=overrides
-    )
+    return ros.add(policy_node, make_act=policy_act(policy), name=executable)
 
 
 def node_problems(commands, declared: dict[str, set[str]]) -> list[str]:

@@ -102,14 +102,22 @@ def test_another_learners_model_is_one_error_line(other):
     assert str(model_path(*other)) in str(err.value) and "\n" not in str(err.value)
 
 
-def test_without_a_shipped_model_the_node_asks_for_one(tmp_path):
+def test_dqn_policy_with_another_learners_file_is_one_error_line():
+    td3 = model_path("td3", "nominal")
     env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())}
     run = subprocess.run(
-        [str(WALKER_ROS), "dqn_policy"], capture_output=True, text=True, env=env, timeout=120
-    )
+        [str(WALKER_ROS), "dqn_policy", "--ros-args", "-p", f"model:={td3}"],
+        capture_output=True, text=True, env=env, timeout=120,
+    )  # fmt: skip
     assert run.returncode == 2, run.stderr
     (line,) = run.stderr.strip().splitlines()
-    assert line.startswith("error:") and "no shipped model for the dqn policy" in line
+    assert line == f"error: {td3}: not a walker_ros DQN policy"
+
+
+def test_the_shipped_model_walks():
+    """dqn.pt: the snapshot chosen on 100 selection episodes (docs/models.md), 3 of them here."""
+    result = evaluate(load_act("dqn"), 3, seed=2_000_000)
+    assert min(result.returns) > 300 and result.outcomes == ["finished"] * 3
 
 
 def test_the_trainer_learns_and_writes_a_loadable_model(ros, tmp_path):
