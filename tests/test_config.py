@@ -1,6 +1,7 @@
 """The shipped parameter files (config/) start the nodes they name, through `--params-file`
 as `ros2 run` and launch pass them."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -103,3 +104,46 @@ def test_the_hardcore_recipe_file_starts_the_trainer_as_its_recorded_run(params_
     assert model_path("td3", trainer.init_policy).name == Path(train["init_policy"]).name
     shipped = TD3.load_policy(model_path("td3", trainer.init_policy))
     assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
+
+
+def recorded(run: str, learner: str) -> dict:
+    return json.loads((CONFIG.parent / "docs" / run / "config.json").read_text())[learner]
+
+
+@pytest.mark.parametrize("params_context", ["train_dqn.yaml"], indirect=True)
+def test_the_dqn_recipe_file_starts_the_trainer_as_its_recorded_run(params_context):
+    context, nodes = params_context
+    trainer = TrainerNode(context=context)
+    nodes.append(trainer)
+    record = recorded("dqn_run", "dqn")
+    assert trainer.algorithm == "dqn"
+    assert {k: trainer.dqn[k] for k in trainer.dqn} == {k: record[k] for k in trainer.dqn}
+    assert (trainer.buffer_size, trainer.learning_starts) == (
+        record["buffer_size"], record["learning_starts"]
+    )  # fmt: skip
+    assert trainer.fall_reward == record["fall_reward"]
+
+
+@pytest.mark.parametrize(
+    "params_context, run", [("train_ga.yaml", "ga_run"), ("train_ga_es.yaml", "ga_es_run")],
+    indirect=["params_context"],
+)  # fmt: skip
+def test_each_ga_stage_file_starts_the_trainer_as_its_recorded_run(
+    params_context, run, tmp_path, monkeypatch
+):
+    """All but the generations (the files stop where the recorded runs were stopped by hand)
+    and the ES stage's starting file (a copy of the first stage's best.npz)."""
+    from walker_ros.learning.evolution import Evolution, EvolutionConfig, EvolvedPolicy
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs/ga").mkdir(parents=True)
+    start = Evolution(EvolutionConfig())
+    EvolvedPolicy(start.net, start.shipped).save(tmp_path / "runs/ga/best.npz")
+    context, nodes = params_context
+    trainer = TrainerNode(context=context)
+    nodes.append(trainer)
+    config = json.loads(json.dumps(dataclasses.asdict(trainer.evolution)))  # tuples as lists
+    record = recorded(run, "evolution")
+    for key in ("generations", "init_policy"):
+        config.pop(key), record.pop(key, None)
+    assert config == record
