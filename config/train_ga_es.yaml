@@ -17,7 +17,7 @@ trainer:
       mutation_scale: 0.02
       learning_rate: 0.01
       episodes: 1
-      generations: 3000
+      generations: 274  # where the shipped model's run was stopped: ga.npz is its centre then
       stall_steps: 150
       hidden: [40, 40]
       eval_interval: 10

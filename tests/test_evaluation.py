@@ -29,6 +29,7 @@ def leaning(obs):
         (lambda: leaning, 4),  # each step's action depends on that very observation
         (lambda: load_act("td3"), 1),
         (lambda: load_act("dqn"), 1),
+        (lambda: load_act("ga"), 1),
     ],
 )
 def test_through_ros_gives_the_same_returns(own_domain, make_act, episodes):

@@ -233,3 +233,10 @@ def test_a_run_can_start_from_an_evolved_policy(tmp_path):
         assert np.array_equal(first, start.shipped)
     with pytest.raises(ModelError, match="a 24-8-4 network, this run's is 24-16-4"):
         Evolution(tiny("es", hidden=(16,), init_policy=str(tmp_path / "start.npz")))
+
+
+def test_the_shipped_model_walks():
+    """ga.npz: the ES centre chosen on 100 selection episodes (docs/models.md), 3 of them here."""
+    result = evaluate(load_act("ga"), 3, seed=2_000_000)
+    assert min(result.returns) > 280 and result.outcomes == ["finished"] * 3
+    assert EvolvedPolicy.record(model_path("ga"))["generation"] == 403

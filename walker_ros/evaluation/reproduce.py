@@ -143,6 +143,8 @@ def _ours(r: dict) -> str:
 
 def _budget(record: dict) -> str:
     """A shipped model's training budget from its file's record."""
+    if "stages" in record:
+        return f"{record['stages']}; {record['wall_s'] / 60:.0f} min in all"
     if "generation" in record:
         steps = f"{record['generation'] + 1} generations, {record['env_steps']:,} env steps"
     else:

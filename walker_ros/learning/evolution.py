@@ -35,7 +35,8 @@ FORMAT = "walker_ros.evolved/1"  # the deployed file's kind, checked on load
 
 @dataclass
 class EvolutionConfig:
-    """One neuroevolution run; the defaults are the shipped model's recipe (docs/models.md)."""
+    """One neuroevolution run; the defaults are the first stage of the shipped ga.npz's recipe
+    (config/train_ga.yaml; docs/models.md)."""
 
     method: str = "ga"
     """'ga': elitist truncation selection and mutation; 'es': OpenAI-ES (see the module)."""

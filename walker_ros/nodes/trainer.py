@@ -195,7 +195,7 @@ class TrainerNode(Node):
             "method": declare_(
                 "ga.method",
                 recipe.method,
-                "ga (elitism and mutation, the paper's: the shipped model's) or es (OpenAI-ES)",
+                "ga (elitism and mutation, the paper's) or es (OpenAI-ES)",
                 choices=METHODS,
             ),
             "population": declare_(

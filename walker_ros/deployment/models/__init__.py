@@ -11,6 +11,7 @@ SHIPPED = {
     "td3": {"robust": "td3_robust.pt", "nominal": "td3.pt", "hardcore": "td3_hardcore.pt"},
     "qlearning": {"nominal": "qlearning.npz"},
     "mc": {"nominal": "monte_carlo.npz"},
+    "ga": {"nominal": "ga.npz"},
     "dqn": {"nominal": "dqn.pt"},
 }
 
