@@ -4,13 +4,10 @@ resume, the trainer's `algorithm:=dqn` and `dqn_policy`'s errors."""
 from __future__ import annotations
 
 import csv
-import os
-import subprocess
 
 import numpy as np
 import pytest
 import torch
-from processes import WALKER_ROS
 from rclpy.parameter import Parameter
 
 from walker_ros.deployment.models import model_path
@@ -100,18 +97,6 @@ def test_another_learners_model_is_one_error_line(other):
     with pytest.raises(ModelError) as err:
         load_act("dqn", model_path(*other))
     assert str(model_path(*other)) in str(err.value) and "\n" not in str(err.value)
-
-
-def test_dqn_policy_with_another_learners_file_is_one_error_line():
-    td3 = model_path("td3", "nominal")
-    env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())}
-    run = subprocess.run(
-        [str(WALKER_ROS), "dqn_policy", "--ros-args", "-p", f"model:={td3}"],
-        capture_output=True, text=True, env=env, timeout=120,
-    )  # fmt: skip
-    assert run.returncode == 2, run.stderr
-    (line,) = run.stderr.strip().splitlines()
-    assert line == f"error: {td3}: not a walker_ros DQN policy"
 
 
 def test_the_shipped_model_walks():

@@ -6,12 +6,9 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import os
-import subprocess
 
 import numpy as np
 import pytest
-from processes import WALKER_ROS
 from rclpy.parameter import Parameter
 
 from walker_ros.deployment.models import model_path
@@ -31,7 +28,6 @@ from walker_ros.learning.evolution import (
 from walker_ros.learning.training import train_evolution
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
-from walker_ros.testing import next_domain_id
 
 TINY = dict(population=6, hidden=(8,), stall_steps=20, eval_interval=2, eval_episodes=1)
 
@@ -209,18 +205,6 @@ def test_the_trainers_ga_takes_only_the_local_source(ros, tmp_path):
     overrides = ga_params(tmp_path, source="ros")
     with pytest.raises(StartupError, match="source local"):
         ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
-
-
-def test_ga_policy_with_another_learners_file_is_one_error_line():
-    td3 = model_path("td3", "nominal")
-    env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())}
-    run = subprocess.run(
-        [str(WALKER_ROS), "ga_policy", "--ros-args", "-p", f"model:={td3}"],
-        capture_output=True, text=True, env=env, timeout=120,
-    )  # fmt: skip
-    assert run.returncode == 2, run.stderr
-    (line,) = run.stderr.strip().splitlines()
-    assert line == f"error: {td3}: not a walker_ros evolved (ga) policy"
 
 
 def test_a_run_can_start_from_an_evolved_policy(tmp_path):

@@ -3,11 +3,14 @@ command, parameters declared on the node, and the one-time latency warning."""
 
 from __future__ import annotations
 
+import os
+import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import WALKER_ROS
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -15,6 +18,7 @@ from walker_ros import policy_node
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.nodes.policy import PolicyNode
 from walker_ros.nodes.spin import StartupError
+from walker_ros.testing import next_domain_id
 
 
 class Phased:
@@ -157,3 +161,18 @@ def test_an_unknown_policy_or_model_name_says_which_exist(tmp_path):
         load_act("td3", "robustt")
     with pytest.raises(ModelError, match=r"shipped qlearning models: nominal\)"):
         load_act("qlearning", str(tmp_path / "none.npz"))
+
+
+@pytest.mark.parametrize("policy, kind", [("ga", "evolved (ga) policy"), ("dqn", "DQN policy")])
+def test_a_policy_node_given_another_learners_file_says_so_in_one_line(policy, kind):
+    from walker_ros.deployment.models import model_path
+
+    td3 = model_path("td3", "nominal")
+    env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())}
+    run = subprocess.run(
+        [str(WALKER_ROS), f"{policy}_policy", "--ros-args", "-p", f"model:={td3}"],
+        capture_output=True, text=True, env=env, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 2, run.stderr
+    (line,) = run.stderr.strip().splitlines()
+    assert line == f"error: {td3}: not a walker_ros {kind}"

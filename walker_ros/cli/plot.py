@@ -211,11 +211,7 @@ def plot(
     evals.set_xlabel(xlabel)
     evals.grid(alpha=0.3)
 
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, format="png")
-    except OSError as err:
-        raise PlotError(f"cannot write {out}: {err}") from None
+    _save(fig, out)
 
 
 def plot_generations(train_dir: Path, out: Path, title: str | None = None, dpi: int = 100) -> int:
@@ -250,12 +246,16 @@ def plot_generations(train_dir: Path, out: Path, title: str | None = None, dpi: 
     fig.suptitle(title or f"{train_dir.name}: {len(rows)} generations, {steps:,} env steps")
     axes.legend(loc="lower right", fontsize="small")
     axes.grid(alpha=0.3)
+    _save(fig, out)
+    return len(rows)
+
+
+def _save(fig, out: Path) -> None:
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, format="png")
     except OSError as err:
         raise PlotError(f"cannot write {out}: {err}") from None
-    return len(rows)
 
 
 def default_title(curves: Curves, name: str) -> str:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import time
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -219,11 +218,10 @@ def centred_ranks(fitness: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Generation:
-    """What one generation did: its fitness, the network to ship and its steps."""
+    """What one generation did: its fitness and the network to ship."""
 
     index: int
     fitness: np.ndarray
-    steps: int
     shipped: np.ndarray
 
 
@@ -297,7 +295,7 @@ class Evolution:
             self.shipped = self.centre.astype(np.float32)
             self.generation += 1
         self.env_steps += steps
-        return Generation(self.generation - 1, fitness, steps, self.shipped.copy())
+        return Generation(self.generation - 1, fitness, self.shipped.copy())
 
     def _adam(self, ascent: np.ndarray, beta1: float = 0.9, beta2: float = 0.999) -> None:
         t = self.generation + 1
@@ -334,19 +332,3 @@ class Evolution:
         else:
             self.centre, self.moments = state["centre"], state["moments"].copy()
             self.centre = self.centre.copy()
-
-
-def run_serially(config: EvolutionConfig, log: Callable[[str], None] = print) -> Evolution:
-    """A whole run in this process with no logs or checkpoints (tests, quick trials)."""
-    evolution = Evolution(config)
-    spec = EnvSpec(config.hardcore, dict(config.conditions))
-    start = time.perf_counter()
-    while evolution.generation < config.generations:
-        generation = evolution.step(
-            lambda c, s: play(spec, evolution.net, c, s, config.fall_reward, config.stall_steps)
-        )
-        log(
-            f"generation {generation.index}: best {generation.fitness.max():.1f} "
-            f"mean {generation.fitness.mean():.1f} ({time.perf_counter() - start:.0f} s)"
-        )
-    return evolution

@@ -760,6 +760,13 @@ def train_dqn(
             {"agent": agent.training_state(), "step": step, "episode": episode}, checkpoint
         )
 
+    def wall_s() -> float:
+        """The run's training time so far, across its processes."""
+        return round(wall_before + time.perf_counter() - start, 1)
+
+    def save_policy(path: Path) -> None:
+        save_tensors(agent.policy_state() | {"record": {"step": step, "wall_s": wall_s()}}, path)
+
     try:
         while step < total_steps and not should_stop():
             obs, _ = env.reset(seed=seed + episode)  # a resumed run starts its next episode anew
@@ -786,23 +793,14 @@ def train_dqn(
                     evals_log.write(
                         {"step": step, "episode": episode}
                         | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
-                        | {"wall_s": round(wall_before + time.perf_counter() - start, 1)}
+                        | {"wall_s": wall_s()}
                     )
                     log(f"step {step}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
                     if summary["mean"] > best_mean:
                         best_mean = summary["mean"]
-                        record = {
-                            "step": step,
-                            "wall_s": round(wall_before + time.perf_counter() - start, 1),
-                        }
-                        save_tensors(agent.policy_state() | {"record": record}, out / "best.pt")
+                        save_policy(out / "best.pt")
                 if snapshot_interval and step % snapshot_interval == 0:
-                    record = {
-                        "step": step,
-                        "wall_s": round(wall_before + time.perf_counter() - start, 1),
-                    }
-                    state = agent.policy_state() | {"record": record}
-                    save_tensors(state, out / "snapshots" / f"dqn_{step:07d}.pt")
+                    save_policy(out / "snapshots" / f"dqn_{step:07d}.pt")
                 if step % checkpoint_interval == 0:
                     save_checkpoint()
             if not done:  # stopped or out of steps mid-episode: it is not logged
@@ -826,8 +824,7 @@ def train_dqn(
     finally:
         save_checkpoint()
         if step >= total_steps:
-            record = {"step": step, "wall_s": round(wall_before + time.perf_counter() - start, 1)}
-            save_tensors(agent.policy_state() | {"record": record}, out / "final.pt")
+            save_policy(out / "final.pt")
         episodes_log.close()
         evals_log.close()
         env.close()
