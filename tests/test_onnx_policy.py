@@ -19,6 +19,7 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.td3 import TD3, TD3Config, save_tensors
+from walker_ros.robot.action_repeat import RepeatAct
 from walker_ros.robot.command_history import HistoryAct
 from walker_ros.ros_env import RosWalkerEnv
 
@@ -66,6 +67,20 @@ def test_a_model_with_a_command_history_takes_the_longer_input(tmp_path):
     assert OnnxActor(out).input_dim == 32
     onnx_act, numpy_act = load_act("td3", str(out)), load_act("td3", str(model))
     assert isinstance(onnx_act, HistoryAct) and onnx_act.history.length == 2
+    rng = np.random.default_rng(0)
+    for obs in rng.normal(size=(20, 24)).astype(np.float32):
+        np.testing.assert_allclose(onnx_act(obs), numpy_act(obs), atol=1e-5)
+
+
+def test_an_exported_action_repeat_decides_as_the_torch_file_does(tmp_path):
+    agent = TD3(24 + 4, 4, TD3Config(hidden=(16, 16), buffer_size=1, action_repeat=3))
+    model = tmp_path / "repeat.pt"
+    save_tensors(agent.policy_state(), model)
+    out = tmp_path / "repeat.onnx"
+    assert cli.main(["export", "--policy", "td3", "--model", str(model), str(out)]) == 0
+    assert OnnxActor(out).action_repeat == 3
+    onnx_act, numpy_act = load_act("onnx", str(out)), load_act("td3", str(model))
+    assert isinstance(onnx_act, RepeatAct) and onnx_act.repeat == 3
     rng = np.random.default_rng(0)
     for obs in rng.normal(size=(20, 24)).astype(np.float32):
         np.testing.assert_allclose(onnx_act(obs), numpy_act(obs), atol=1e-5)

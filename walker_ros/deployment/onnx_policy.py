@@ -5,8 +5,9 @@ commands, newest first: `command_history`) and a float32 output of shape [batch,
 action (taken as it is, clipped to [-1, 1]). Input and output names are free (`walker-ros
 export` writes `obs` and `action`; Stable-Baselines3's recipe writes `input`); a model with
 several outputs (an SB3 PPO policy: actions, values, log-probabilities) is read from its
-first. The batch dimension may be dynamic or 1. Loading runs no code from the file: ONNX is
-a protobuf graph, nothing is unpickled.
+first. The batch dimension may be dynamic or 1. An actor that decides every k-th step says so
+in the model's metadata (`action_repeat`: k; absent: every step). Loading runs no code from the
+file: ONNX is a protobuf graph, nothing is unpickled.
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ import numpy as np
 
 from walker_ros.contract import ACT_DIM, Act
 from walker_ros.errors import ModelError
-from walker_ros.robot.command_history import CommandHistory, HistoryAct
+from walker_ros.robot.action_repeat import deployed_act
+from walker_ros.robot.command_history import CommandHistory
 
 INPUT_NAME, OUTPUT_NAME = "obs", "action"
+REPEAT_KEY = "action_repeat"
 
 
 class OnnxActor:
@@ -57,6 +60,10 @@ class OnnxActor:
         except ValueError as err:
             raise ModelError(f"{path}: input {self.input_name!r}: {err}") from None
         self.output_name = outputs[0].name
+        repeat = self.session.get_modelmeta().custom_metadata_map.get(REPEAT_KEY, "1")
+        if not repeat.isdigit() or int(repeat) < 1:
+            raise ModelError(f"{path}: metadata {REPEAT_KEY} must be a positive integer: {repeat}")
+        self.action_repeat = int(repeat)
         action = self(np.zeros(self.input_dim, dtype=np.float32))
         if action.shape != (ACT_DIM,) or outputs[0].type != "tensor(float)":
             raise ModelError(
@@ -78,16 +85,18 @@ def load_onnx(path: str | Path) -> Act:
     def act(x: np.ndarray) -> np.ndarray:
         return np.clip(actor(x), -1.0, 1.0)
 
-    return HistoryAct(act, actor.history_length) if actor.history_length else act
+    return deployed_act(act, actor.history_length, actor.action_repeat)
 
 
 def export_td3(model: str | Path, out: str | Path) -> Path:
     """Write the actor of a walker_ros TD3 model file as ONNX (`obs` -> `action`)."""
+    import onnx
     import torch
 
     from walker_ros.learning.td3 import TD3
 
-    actor = TD3.load_policy(model).actor.eval()
+    agent = TD3.load_policy(model)
+    actor = agent.actor.eval()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     example = torch.zeros(1, actor.fc1.in_features)
@@ -103,4 +112,9 @@ def export_td3(model: str | Path, out: str | Path) -> Path:
             dynamic_shapes=({0: torch.export.Dim("batch")},),
             verbose=False,
         )
+    if agent.config.action_repeat > 1:
+        graph = onnx.load(out)
+        entry = graph.metadata_props.add()
+        entry.key, entry.value = REPEAT_KEY, str(agent.config.action_repeat)
+        onnx.save(graph, out)
     return out

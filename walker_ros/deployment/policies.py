@@ -43,7 +43,8 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
         import torch
 
         from walker_ros.learning.td3 import TD3, NumpyActor
-        from walker_ros.robot.command_history import CommandHistory, HistoryAct
+        from walker_ros.robot.action_repeat import deployed_act
+        from walker_ros.robot.command_history import CommandHistory
 
         torch.set_num_threads(1)
         agent = TD3.load_policy(path)
@@ -51,8 +52,7 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
             length = CommandHistory.length_for(agent.obs_dim)
         except ValueError as err:
             raise ModelError(f"{path}: {err}") from None
-        actor = NumpyActor(agent.actor)
-        return HistoryAct(actor, length) if length else actor
+        return deployed_act(NumpyActor(agent.actor), length, agent.config.action_repeat)
     if policy == "dqn":
         from walker_ros.learning.dqn import GreedyPolicy
 

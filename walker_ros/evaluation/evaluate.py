@@ -27,6 +27,7 @@ from walker_ros.contract import Act
 from walker_ros.deployment.policies import POLICIES, load_act
 from walker_ros.evaluation import fanout
 from walker_ros.evaluation.results import Evaluation
+from walker_ros.robot.action_repeat import RepeatAct
 from walker_ros.robot.command_history import HistoryAct
 from walker_ros.robot.perturbations import Conditions, PerturbationError, PerturbedWalker
 
@@ -78,7 +79,7 @@ def split_reason(policy: str, act: Act, conditions: Conditions) -> str | None:
     """Why the episodes cannot run as separate pieces, or None when they can."""
     if policy == "random":
         return "the random policy's RNG runs on from one episode to the next"
-    if isinstance(act, HistoryAct):
+    if isinstance(act.act if isinstance(act, RepeatAct) else act, HistoryAct):
         return "the policy's command history runs on from one episode to the next"
     if conditions.draws_at_steps:
         return "a condition draws at steps, so each episode's draws follow the steps before it"

@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from walker_ros.learning.worker import Worker
+from walker_ros.robot.action_repeat import ActionRepeat
 from walker_ros.robot.command_history import HistoryObservation
 from walker_ros.robot.perturbations import Conditions, PerturbedEnv
 from walker_ros.robot.walker_env import FALL_REWARD, Stopped, make_env
@@ -30,6 +31,7 @@ class EnvSpec:
     hardcore: bool = False
     conditions: dict[str, str] = field(default_factory=dict)
     command_history: int = 0
+    action_repeat: int = 1
 
     def __call__(self) -> gym.Env:
         conditions = Conditions.parse(self.conditions)
@@ -38,6 +40,8 @@ class EnvSpec:
             if conditions.nominal
             else PerturbedEnv(conditions, self.hardcore)
         )
+        if self.action_repeat > 1:  # inside the history: it records one command per decision
+            env = ActionRepeat(env, self.action_repeat)
         return HistoryObservation(env, self.command_history) if self.command_history else env
 
 

@@ -67,6 +67,9 @@ class TD3Config:
     """Rewards summed into each critic target: the target of step t bootstraps from the
     state n steps later, or fewer where the episode ends or the buffer's next row is not the
     same stream's next step (ReplayBuffer.n_step_batch)."""
+    action_repeat: int = 1
+    """50 Hz steps each decision holds its command for (the training env's ActionRepeat,
+    recorded so the deployed act decides as often: RepeatAct)."""
 
 
 class Actor(nn.Module):
@@ -478,13 +481,21 @@ class TD3:
         return state
 
     def load_training_state(self, state: dict) -> None:
-        """Resume from training_state(); ModelError when its critics differ in layer_norm."""
-        saved = json.loads(state["config"]).get("layer_norm", False)  # older files: none
+        """Resume from training_state(); ModelError when it learned with another layer_norm
+        or action_repeat (what its critics' values mean)."""
+        saved_config = json.loads(state["config"])
+        saved = saved_config.get("layer_norm", False)  # older files: none
         if saved != self.config.layer_norm:
             saved, mine = str(saved).lower(), str(self.config.layer_norm).lower()
             raise ModelError(
                 f"its critics learned with layer_norm {saved}, this run's with {mine}: "
                 f"resume with layer_norm:={saved}"
+            )
+        saved = saved_config.get("action_repeat", 1)
+        if saved != self.config.action_repeat:
+            raise ModelError(
+                f"it learned with action_repeat {saved}, this run's is "
+                f"{self.config.action_repeat}: resume with action_repeat:={saved}"
             )
         self.actor.load_state_dict(state["actor"])
         self.actor_target.load_state_dict(state["actor_target"])

@@ -41,7 +41,8 @@ from walker_ros.learning.hardware import (
 from walker_ros.learning.logs import CsvLog, read_csv
 from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
 from walker_ros.learning.worker import Worker
-from walker_ros.robot.command_history import CommandHistory, HistoryAct
+from walker_ros.robot.action_repeat import deployed_act, repeat_of
+from walker_ros.robot.command_history import CommandHistory
 from walker_ros.robot.perturbations import EASING_CONDITIONS, Conditions
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable
 
@@ -72,6 +73,9 @@ class TrainConfig:
     """First seed of the fixed evaluation episodes (kept apart from training seeds)."""
     fall_reward: float | None = None
     """Training-only reward for a fall instead of the env's -100 (None keeps -100)."""
+    reward_scale: float = 1.0
+    """Training rewards (the fall's included, after fall_reward) are multiplied by this;
+    evaluations score the env's own reward."""
     hardcore: bool = False
     """Evaluate on BipedalWalkerHardcore-v3 (the training env is the caller's)."""
     torch_threads: int = 1
@@ -114,8 +118,11 @@ class TrainConfig:
     """First seed of the confirming check (apart from the training and evaluation seeds)."""
 
 
-def load_dataset(agent: TD3, path: str | Path, fall_reward: float | None = None) -> int:
-    """Add an exported dataset's transitions to the replay buffer; ModelError when unusable."""
+def load_dataset(
+    agent: TD3, path: str | Path, fall_reward: float | None = None, reward_scale: float = 1.0
+) -> int:
+    """Add an exported dataset's transitions to the replay buffer, their rewards as training
+    sees them (TrainConfig.fall_reward, reward_scale); ModelError when unusable."""
     try:
         with np.load(path, allow_pickle=False) as data:
             columns = {k: data[k] for k in ("obs", "action", "reward", "next_obs", "terminated")}
@@ -127,6 +134,7 @@ def load_dataset(agent: TD3, path: str | Path, fall_reward: float | None = None)
     rewards = columns["reward"].astype(np.float64)
     if fall_reward is not None:
         rewards[columns["terminated"].astype(bool) & (rewards == FALL_REWARD)] = fall_reward
+    rewards *= reward_scale
     agent.buffer.add_many(
         columns["obs"], columns["action"], rewards, columns["next_obs"], columns["terminated"]
     )
@@ -233,6 +241,7 @@ class _TD3Run:
             envs = [env()] if callable(env) else env if isinstance(env, list) else [env]
         probe = env() if self.in_worker else envs[0]
         obs_dim, act_dim = probe.observation_space.shape[0], probe.action_space.shape[0]
+        agent_cfg = dataclasses.replace(agent_cfg, action_repeat=repeat_of(probe))
         if self.in_worker:
             probe.close()
         self.agent = TD3(obs_dim, act_dim, agent_cfg, cfg.seed, self.device)
@@ -290,7 +299,7 @@ class _TD3Run:
             agent.start_from(TD3.load_policy(cfg.init_policy), cfg.init_policy)
             self.log(f"actor starts from {cfg.init_policy}")
         if cfg.dataset:
-            n = load_dataset(agent, cfg.dataset, cfg.fall_reward)
+            n = load_dataset(agent, cfg.dataset, cfg.fall_reward, cfg.reward_scale)
             self.log(f"replay buffer starts with {n} transitions from {cfg.dataset}")
             for _ in range(cfg.offline_updates):
                 agent.update()
@@ -372,6 +381,7 @@ class _TD3Run:
         if self.cfg.fall_reward is not None:
             fell = np.asarray(chunk.outcomes) == "fell"
             rewards[fell] += self.cfg.fall_reward - FALL_REWARD  # only the fall's part changes
+        rewards *= self.cfg.reward_scale
         self.agent.buffer.add_many(
             chunk.obs, chunk.actions, rewards, chunk.next_obs, chunk.terminated
         )
@@ -422,7 +432,7 @@ class _TD3Run:
     def _snapshot(self):
         """The actor as it is now, acting on a plain env (it keeps its own command history)."""
         actor = NumpyActor(self.agent.actor)  # fast at batch size 1, and picklable
-        return HistoryAct(actor, self.history) if self.history else actor
+        return deployed_act(actor, self.history, self.agent.config.action_repeat)
 
     def _on_evaluated(self, job: dict, summary: dict) -> None:
         cfg = self.cfg

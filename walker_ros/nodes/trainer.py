@@ -21,6 +21,7 @@ from walker_ros.nodes import stopping
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
+from walker_ros.robot.action_repeat import ActionRepeat
 from walker_ros.robot.command_history import HistoryObservation
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 
@@ -41,7 +42,12 @@ class TrainerNode(Node):
             "source", "local", "local: an env in this process; ros: sim nodes", choices=SOURCES
         )
         self.namespaces = declare_("namespaces", [""], "source ros: the sims' namespaces")
-        self.total_steps = declare_("total_steps", 500_000, "td3: env steps", minimum=0)
+        self.total_steps = declare_(
+            "total_steps",
+            500_000,
+            "td3, dqn: env steps (td3 with action_repeat k: decisions of k env steps)",
+            minimum=0,
+        )
         self.episodes = declare_("episodes", 1000, "qlearning, mc: episodes", minimum=1)
         self.seed = declare_("seed", 0, "seeds the learner and the env", minimum=0)
         output_doc = "run folder: logs, checkpoints, model (default runs/ALGORITHM)"
@@ -119,6 +125,22 @@ class TrainerNode(Node):
         self.command_history = declare_(
             "command_history", 0, "the last N commands appended to the observation", minimum=0
         )
+        self.action_repeat = declare_(
+            "action_repeat",
+            1,
+            "td3: 50 Hz steps each decision holds its command for (a transition and an "
+            "update per decision; the model decides as often when deployed)",
+            minimum=1,
+        )
+        self.reward_scale = declare_(
+            "reward_scale",
+            1.0,
+            "td3: training rewards (the fall's too) multiplied by this; evaluations score "
+            "the env's own",
+            minimum=0.0,
+        )
+        if self.algorithm != "td3" and (self.action_repeat != 1 or self.reward_scale != 1.0):
+            raise StartupError("action_repeat and reward_scale are td3's: algorithm:=td3")
         self.hidden = declare_(
             "hidden", list(recipe.hidden), "td3: the two hidden layer widths of every net"
         )
@@ -324,7 +346,7 @@ class TrainerNode(Node):
 
     def env_spec(self) -> EnvSpec:
         spans = {name: str(span) for name, span in self.conditions.spans.items()}
-        return EnvSpec(self.hardcore, spans, self.command_history)
+        return EnvSpec(self.hardcore, spans, self.command_history, self.action_repeat)
 
     def make_envs(self, stopped: Callable[[], bool]) -> list:
         if self.source == "local":
@@ -344,6 +366,8 @@ class TrainerNode(Node):
                 ]
             except SimNotResponding as err:
                 raise StartupError(f"{err}: start `walker-ros sim` (any mode) first") from None
+            if self.action_repeat > 1:
+                envs = [ActionRepeat(env, self.action_repeat) for env in envs]
             if self.command_history:
                 envs = [HistoryObservation(env, self.command_history) for env in envs]
         return envs
@@ -391,6 +415,7 @@ class TrainerNode(Node):
             eval_interval=self.eval_interval,
             eval_episodes=self.eval_episodes,
             fall_reward=None if self.fall_reward == FALL_REWARD else self.fall_reward,
+            reward_scale=self.reward_scale,
             hardcore=self.hardcore,
             dataset=self.dataset or None,
             offline_updates=self.offline_updates,

@@ -1,0 +1,147 @@
+"""Action repeat and reward scale, the hardcore levers: a decision holds its command for k
+steps in training and in deployment alike, and the trained file needs no parameter to run
+so, in process or through ROS."""
+
+import numpy as np
+import pytest
+
+from walker_ros.deployment.policies import load_act
+from walker_ros.errors import ModelError
+from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
+from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors
+from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.robot.action_repeat import ActionRepeat, RepeatAct, repeat_of
+from walker_ros.robot.walker_env import make_env
+from walker_ros.testing import next_domain_id
+
+TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=100)
+
+
+def leaning(obs):
+    """Deterministic and driven by the observation: falls within a few dozen steps."""
+    return np.clip(np.array([obs[0], -obs[4], obs[1], obs[9]]) * 8.0, -1.0, 1.0)
+
+
+def train(out, spec, total_steps=300, **extra):
+    cfg = TrainConfig(
+        total_steps=total_steps,
+        out_dir=str(out),
+        eval_interval=0,
+        collect_in_worker=False,
+        **extra,
+    )
+    return train_td3(spec, cfg, TINY, lambda _: None)
+
+
+def test_a_step_is_k_env_steps_with_their_rewards_summed():
+    plain, repeated = make_env(), ActionRepeat(make_env(), 3)
+    assert repeat_of(repeated) == 3 and repeat_of(plain) == 1
+    plain.reset(seed=4)
+    repeated.reset(seed=4)
+    action = np.array([0.5, -0.3, 0.2, 0.1], dtype=np.float32)
+    steps = [plain.step(action) for _ in range(3)]
+    obs, reward, terminated, truncated, info = repeated.step(action)
+    np.testing.assert_array_equal(obs, steps[-1][0])
+    assert reward == pytest.approx(sum(step[1] for step in steps), abs=1e-9)
+    assert info["env_steps"] == 3 and not (terminated or truncated)
+
+
+def test_a_fall_inside_a_decision_ends_it_and_reads_as_a_fall():
+    summed = []  # each episode's last reward: -100 alone only where the fall came first
+    for seed in range(6):
+        env = ActionRepeat(make_env(), 4)
+        obs, _ = env.reset(seed=seed)
+        steps, done = 0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(leaning(obs))
+            steps += info["env_steps"]
+            done = terminated or truncated
+        assert info["outcome"] == "fell"
+        summed.append(reward)
+        plain = make_env()
+        obs, _ = plain.reset(seed=seed)
+        n = 0
+        while True:  # the same episode a step at a time, each command held for 4 steps
+            if n % 4 == 0:
+                held = leaning(obs)
+            obs, _, terminated, truncated, _ = plain.step(held)
+            n += 1
+            if terminated or truncated:
+                break
+        assert n == steps
+    assert any(r != -100.0 for r in summed)  # the outcome did not come from the reward
+
+
+def test_the_deployed_act_decides_every_kth_observation_and_restarts_each_episode():
+    calls = []
+
+    class Inner:
+        resets = 0
+
+        def __call__(self, obs):
+            calls.append(obs[0])
+            return np.full(4, obs[0], dtype=np.float32)
+
+        def reset(self):
+            Inner.resets += 1
+
+    act = RepeatAct(Inner(), 3)
+    sent = [act(np.full(24, float(t)))[0] for t in range(7)]
+    assert sent == [0, 0, 0, 3, 3, 3, 6] and calls == [0, 3, 6]
+    act.reset()
+    assert act(np.full(24, 9.0))[0] == 9 and Inner.resets == 1
+
+
+@pytest.fixture(scope="module")
+def repeat_model(tmp_path_factory):
+    """A tiny TD3 trained with action_repeat 3 (its actor acts from step 100 on)."""
+    out = tmp_path_factory.mktemp("repeat")
+    agent = train(out, EnvSpec(action_repeat=3))
+    assert agent.config.action_repeat == 3
+    return out / "final.pt"
+
+
+def test_the_trained_file_decides_as_it_was_trained(repeat_model):
+    agent = TD3.load_policy(repeat_model)
+    act = load_act("td3", repeat_model)
+    assert isinstance(act, RepeatAct) and act.repeat == 3
+    actor, env = NumpyActor(agent.actor), ActionRepeat(make_env(), 3)
+    returns, lengths, obs = [], [], env.reset(seed=5)[0]
+    for _ in range(2):  # evaluate's rule: reset(seed) once, then plain resets
+        total, steps, done = 0.0, 0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(actor(obs))
+            total, steps = total + reward, steps + info["env_steps"]
+            done = terminated or truncated
+        returns.append(total)
+        lengths.append(steps)
+        obs = env.reset()[0]
+    deployed = evaluate(act, 2, seed=5)  # its observations pass through the sensor messages
+    assert deployed.steps == lengths
+    assert deployed.returns == pytest.approx(returns, abs=1e-3)
+
+
+def test_the_trained_file_gives_the_same_returns_through_ros(repeat_model, monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
+    local = evaluate(load_act("td3", repeat_model), 2, seed=6)
+    through_ros = evaluate_through_ros(load_act("td3", repeat_model), 2, seed=6)
+    assert through_ros.returns == local.returns
+    assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
+
+
+def test_a_run_resumes_only_with_its_own_action_repeat(tmp_path):
+    train(tmp_path, EnvSpec(action_repeat=2), total_steps=150)
+    with pytest.raises(ModelError, match="action_repeat 2, this run's is 1: resume with"):
+        train(tmp_path, EnvSpec(), total_steps=200)
+    assert int(load_tensors(tmp_path / "checkpoint.pt")["step"]) == 150
+
+
+def test_reward_scale_multiplies_what_the_buffer_learns_from(tmp_path):
+    plain = train(tmp_path / "plain", EnvSpec(), total_steps=100, fall_reward=-5.0)
+    scaled = train(
+        tmp_path / "scaled", EnvSpec(), total_steps=100, fall_reward=-5.0, reward_scale=5.0
+    )
+    # The first 100 steps are uniform-random from the same seed: the same transitions.
+    np.testing.assert_array_equal(plain.buffer.obs[:100], scaled.buffer.obs[:100])
+    np.testing.assert_allclose(scaled.buffer.rewards[:100], 5.0 * plain.buffer.rewards[:100])

@@ -1,0 +1,78 @@
+"""Action repeat: a policy that decides every k-th 50 Hz step and holds its command between.
+No ROS. Training steps `ActionRepeat(env, k)` (one transition per decision, the k rewards
+summed); deployment wraps the act in `RepeatAct`, which answers every observation, so the same
+model file runs in a policy node at the sim's rate with no parameter of its own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+from walker_ros.robot.command_history import HistoryAct
+from walker_ros.robot.walker_env import FALL_REWARD
+
+
+class ActionRepeat(gym.Wrapper):
+    """Each step applies the action for `repeat` env steps (fewer where the episode ends)
+    and returns the last observation and the summed reward. The info says how the episode
+    ended (`outcome`: a summed reward no longer reads as a fall) and `env_steps`."""
+
+    def __init__(self, env: gym.Env, repeat: int):
+        if repeat < 1:
+            raise ValueError(f"action_repeat must be at least 1, got {repeat}")
+        super().__init__(env)
+        self.repeat = repeat
+
+    def step(self, action):
+        total, steps, done = 0.0, 0, False
+        while steps < self.repeat and not done:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total, steps = total + float(reward), steps + 1
+            done = terminated or truncated
+        info = dict(info, env_steps=steps)
+        if done and not info.get("outcome"):
+            fell = terminated and reward == FALL_REWARD
+            info["outcome"] = "fell" if fell else "finished" if terminated else "time_limit"
+        return obs, total, terminated, truncated, info
+
+
+def repeat_of(env: gym.Env) -> int:
+    """The action repeat of an env (1 where no ActionRepeat wraps it)."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, ActionRepeat):
+            return env.repeat
+        env = env.env
+    return 1
+
+
+class RepeatAct:
+    """`act(obs)` that asks `act` at the first observation of an episode and every
+    `repeat`-th one after, and sends the command it holds in between. `reset()` (a policy
+    node calls it at each episode's first observation) starts the count again and resets
+    `act` where it has a reset of its own."""
+
+    def __init__(self, act: Callable[[np.ndarray], np.ndarray], repeat: int):
+        self.act, self.repeat = act, repeat
+        self.since_decision = 0
+        self.held = np.zeros(0, dtype=np.float32)
+
+    def reset(self) -> None:
+        self.since_decision = 0
+        if hasattr(self.act, "reset"):
+            self.act.reset()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self.since_decision % self.repeat == 0:
+            self.held = self.act(obs)
+        self.since_decision += 1
+        return self.held
+
+
+def deployed_act(actor: Callable[[np.ndarray], np.ndarray], history: int, repeat: int):
+    """An actor as it runs on the robot: fed its last `history` commands (HistoryAct) and
+    deciding every `repeat`-th step (RepeatAct), as it was trained."""
+    act = HistoryAct(actor, history) if history else actor
+    return RepeatAct(act, repeat) if repeat > 1 else act
