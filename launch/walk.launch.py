@@ -17,7 +17,7 @@ from launch_ros.substitutions import FindPackageShare
 
 from walker_ros.nodes.launching import NODE_ENV, ending, require_package
 
-POLICIES = ["td3", "qlearning", "mc", "ga", "dqn", "random"]
+POLICIES = ["td3", "lstm", "qlearning", "mc", "ga", "dqn", "random"]
 # Launch arguments that set a node parameter when given; empty: the params file's value.
 OVERRIDES = {
     "real_time_factor": ("sim", float, "the sim's speed-up over 50 Hz"),

@@ -155,16 +155,23 @@ def test_an_unknown_policy_or_model_name_says_which_exist(tmp_path):
     from walker_ros.deployment.policies import load_act
     from walker_ros.errors import ModelError
 
-    with pytest.raises(ValueError, match="unknown policy 'lstm': choose from td3, qlearning, mc"):
-        load_act("lstm")
+    with pytest.raises(ValueError, match="unknown policy 'ppo': choose from td3, lstm, qlearning"):
+        load_act("ppo")
     with pytest.raises(ModelError, match=r"shipped td3 models: robust, nominal, hardcore\)"):
         load_act("td3", "robustt")
     with pytest.raises(ModelError, match=r"shipped qlearning models: nominal\)"):
         load_act("qlearning", str(tmp_path / "none.npz"))
 
 
-@pytest.mark.parametrize("policy, kind", [("ga", "evolved (ga) policy"), ("dqn", "DQN policy")])
-def test_a_policy_node_given_another_learners_file_says_so_in_one_line(policy, kind):
+@pytest.mark.parametrize(
+    "policy, says",
+    [
+        ("ga", "not a walker_ros evolved (ga) policy"),
+        ("dqn", "not a walker_ros DQN policy"),
+        ("lstm", "a TD3 without memory: run it with td3_policy (--policy td3)"),
+    ],
+)
+def test_a_policy_node_given_another_learners_file_says_so_in_one_line(policy, says):
     from walker_ros.deployment.models import model_path
 
     td3 = model_path("td3", "nominal")
@@ -175,4 +182,4 @@ def test_a_policy_node_given_another_learners_file_says_so_in_one_line(policy, k
     )  # fmt: skip
     assert run.returncode == 2, run.stderr
     (line,) = run.stderr.strip().splitlines()
-    assert line == f"error: {td3}: not a walker_ros {kind}"
+    assert line == f"error: {td3}: {says}"

@@ -7,6 +7,7 @@ EXECUTABLES = {
     "sim": "walker_ros.nodes.sim:main",
     "random_policy": "walker_ros.nodes.policy:random_main",
     "td3_policy": "walker_ros.nodes.policy:td3_main",
+    "lstm_policy": "walker_ros.nodes.policy:lstm_main",
     "qlearning_policy": "walker_ros.nodes.policy:qlearning_main",
     "mc_policy": "walker_ros.nodes.policy:mc_main",
     "ga_policy": "walker_ros.nodes.policy:ga_main",

@@ -96,6 +96,8 @@ def export_td3(model: str | Path, out: str | Path) -> Path:
     from walker_ros.learning.td3 import TD3
 
     agent = TD3.load_policy(model)
+    if agent.config.memory:
+        raise ModelError(f"{model}: a TD3 with memory has no ONNX form here: run lstm_policy")
     actor = agent.actor.eval()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -11,7 +11,7 @@ from walker_ros.contract import Act
 from walker_ros.deployment.models import model_path
 from walker_ros.errors import ModelError
 
-POLICIES = ("td3", "qlearning", "mc", "ga", "dqn", "random", "onnx")
+POLICIES = ("td3", "lstm", "qlearning", "mc", "ga", "dqn", "random", "onnx")
 
 
 def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act:
@@ -39,20 +39,21 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
             raise ModelError("the onnx policy needs a model file (--model / -p model:=F.onnx)")
         return load_onnx(model)
     path = model_path(policy, model)
-    if policy == "td3":
+    if policy in ("td3", "lstm"):
         import torch
 
-        from walker_ros.learning.td3 import TD3, NumpyActor
-        from walker_ros.robot.action_repeat import deployed_act
-        from walker_ros.robot.command_history import CommandHistory
+        from walker_ros.learning.td3 import TD3, deployed
 
         torch.set_num_threads(1)
         agent = TD3.load_policy(path)
+        if policy == "td3" and agent.config.memory:
+            raise ModelError(f"{path}: a TD3 with memory: run it with lstm_policy (--policy lstm)")
+        if policy == "lstm" and not agent.config.memory:
+            raise ModelError(f"{path}: a TD3 without memory: run it with td3_policy (--policy td3)")
         try:
-            length = CommandHistory.length_for(agent.obs_dim)
-        except ValueError as err:
+            return deployed(agent)
+        except ModelError as err:
             raise ModelError(f"{path}: {err}") from None
-        return deployed_act(NumpyActor(agent.actor), length, agent.config.action_repeat)
     if policy == "dqn":
         from walker_ros.learning.dqn import GreedyPolicy
 

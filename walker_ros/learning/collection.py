@@ -18,6 +18,7 @@ import numpy as np
 from walker_ros.learning.worker import Worker
 from walker_ros.robot.action_repeat import ActionRepeat
 from walker_ros.robot.command_history import HistoryObservation
+from walker_ros.robot.memory import MemoryObservation
 from walker_ros.robot.perturbations import Conditions, PerturbedEnv
 from walker_ros.robot.walker_env import FALL_REWARD, Stopped, make_env
 
@@ -32,6 +33,7 @@ class EnvSpec:
     conditions: dict[str, str] = field(default_factory=dict)
     command_history: int = 0
     action_repeat: int = 1
+    memory: int = 0
 
     def __call__(self) -> gym.Env:
         conditions = Conditions.parse(self.conditions)
@@ -42,6 +44,8 @@ class EnvSpec:
         )
         if self.action_repeat > 1:  # inside the history: it records one command per decision
             env = ActionRepeat(env, self.action_repeat)
+        if self.memory:  # the window holds one (observation, command) pair per decision
+            env = MemoryObservation(env, self.memory)
         return HistoryObservation(env, self.command_history) if self.command_history else env
 
 

@@ -20,6 +20,12 @@ from torch.nn import functional as F
 from torch.optim.adam import adam
 
 from walker_ros.errors import ModelError
+from walker_ros.learning.lstm import MemoryActor, MemoryTwinCritic, NumpyMemoryActor
+from walker_ros.robot.action_repeat import RepeatAct
+from walker_ros.robot.command_history import CommandHistory, HistoryAct
+from walker_ros.robot.memory import MemoryAct
+
+TD3_FORMAT, LSTM_FORMAT = "walker_ros.td3/1", "walker_ros.lstm/1"
 
 
 @dataclass
@@ -67,6 +73,11 @@ class TD3Config:
     """Rewards summed into each critic target: the target of step t bootstraps from the
     state n steps later, or fewer where the episode ends or the buffer's next row is not the
     same stream's next step (ReplayBuffer.n_step_batch)."""
+    memory: int = 0
+    """Past steps (observation and command) an LSTM reads before the MLP (LSTM-TD3,
+    walker_ros.learning.lstm; the env's MemoryObservation appends them); 0: plain TD3."""
+    lstm_units: int = 64
+    """With memory: the LSTM's width."""
     action_repeat: int = 1
     """50 Hz steps each decision holds its command for (the training env's ActionRepeat,
     recorded so the deployed act decides as often: RepeatAct)."""
@@ -101,6 +112,28 @@ class NumpyActor:
         h = np.maximum(np.asarray(obs, dtype=np.float32) @ w1 + b1, 0.0)
         h = np.maximum(h @ w2 + b2, 0.0)
         return np.tanh(h @ w3 + b3)
+
+
+def numpy_actor(actor: nn.Module):
+    """The actor's numpy form for one input at a time: NumpyActor, or with memory
+    NumpyMemoryActor; picklable (a worker process collects with it)."""
+    return NumpyMemoryActor(actor) if isinstance(actor, MemoryActor) else NumpyActor(actor)
+
+
+def deployed(agent: TD3):
+    """The agent's actor as it runs on the robot, one observation at a time: in numpy, fed
+    what it learned from (its last commands, or with memory its window), deciding every
+    action_repeat-th step. ModelError when its input fits neither."""
+    cfg, actor = agent.config, numpy_actor(agent.actor)
+    if cfg.memory:
+        act = MemoryAct(actor, cfg.memory, agent.actor.net.obs_dim)
+    else:
+        try:
+            length = CommandHistory.length_for(agent.obs_dim)
+        except ValueError as err:
+            raise ModelError(str(err)) from None
+        act = HistoryAct(actor, length) if length else actor
+    return RepeatAct(act, cfg.action_repeat) if cfg.action_repeat > 1 else act
 
 
 class Critic(nn.Module):
@@ -290,8 +323,13 @@ class TD3:
         self.device = torch.device(device)
         torch.manual_seed(seed)
         self.generator = torch.Generator().manual_seed(seed)
-        self.actor = Actor(obs_dim, act_dim, cfg.hidden).to(self.device)
-        self.critic = TwinCritic(obs_dim, act_dim, cfg.hidden, cfg.layer_norm).to(self.device)
+        if cfg.memory:
+            shape = (obs_dim, act_dim, cfg.hidden, cfg.memory, cfg.lstm_units)
+            self.actor = MemoryActor(*shape).to(self.device)
+            self.critic = MemoryTwinCritic(*shape, cfg.layer_norm).to(self.device)
+        else:
+            self.actor = Actor(obs_dim, act_dim, cfg.hidden).to(self.device)
+            self.critic = TwinCritic(obs_dim, act_dim, cfg.hidden, cfg.layer_norm).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         fused = self.device.type in ("cpu", "cuda")
@@ -440,11 +478,16 @@ class TD3:
     def start_from(self, policy: TD3, source: str | Path) -> None:
         """Begin from `policy`'s actor (loaded from `source`), as the actor and its target;
         the critics stay untrained. ModelError when its shape differs from this learner's."""
-        theirs = (policy.obs_dim, policy.act_dim, tuple(policy.config.hidden))
-        mine = (self.obs_dim, self.act_dim, tuple(self.config.hidden))
-        if theirs != mine:
+
+        def shape(agent: TD3) -> tuple:
+            cfg = agent.config
+            units = cfg.lstm_units if cfg.memory else 0
+            return agent.obs_dim, agent.act_dim, tuple(cfg.hidden), cfg.memory, units
+
+        if shape(policy) != shape(self):
             raise ModelError(
-                f"{source}: actor of (inputs, outputs, hidden) {theirs}, this run needs {mine}"
+                f"{source}: actor of (inputs, outputs, hidden, memory, lstm units) "
+                f"{shape(policy)}, this run needs {shape(self)}"
             )
         self.actor.load_state_dict(policy.actor.state_dict())
         self.actor_target.load_state_dict(policy.actor.state_dict())
@@ -458,7 +501,7 @@ class TD3:
         now, a copy that later updates leave alone, and the settings that shape it."""
         actor = self.actor_target if target else self.actor
         return {
-            "format": "walker_ros.td3/1",
+            "format": LSTM_FORMAT if self.config.memory else TD3_FORMAT,
             "config": json.dumps(dataclasses.asdict(self.config)),
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
@@ -468,11 +511,16 @@ class TD3:
     def training_state(self) -> dict:
         """Everything needed to resume training exactly where it stopped."""
         state = self.policy_state()
-        state["critic1"], state["critic2"] = self.critic.pair_state()
-        state["critic1_target"], state["critic2_target"] = self.critic_target.pair_state()
+        if self.config.memory:
+            state["critic"] = _on_cpu(self.critic.state_dict())
+            state["critic_target"] = _on_cpu(self.critic_target.state_dict())
+            state["critic_optimizer"] = _on_cpu(self.critic_optimizer.state_dict())
+        else:  # the layout of files from before the twin module
+            state["critic1"], state["critic2"] = self.critic.pair_state()
+            state["critic1_target"], state["critic2_target"] = self.critic_target.pair_state()
+            state["critic_optimizer"] = _pair_optimizer_state(self.critic_optimizer.state_dict())
         state["actor_target"] = _on_cpu(self.actor_target.state_dict())
         state["actor_optimizer"] = _on_cpu(self.actor_optimizer.state_dict())
-        state["critic_optimizer"] = _pair_optimizer_state(self.critic_optimizer.state_dict())
         state["buffer"] = self.buffer.state_dict()
         state["updates"] = self.updates
         state["torch_rng"] = self.generator.get_state()
@@ -491,6 +539,11 @@ class TD3:
                 f"its critics learned with layer_norm {saved}, this run's with {mine}: "
                 f"resume with layer_norm:={saved}"
             )
+        saved = saved_config.get("memory", 0)
+        if saved != self.config.memory:
+            raise ModelError(
+                f"it learned with a memory of {saved} steps, this run's is {self.config.memory}"
+            )
         saved = saved_config.get("action_repeat", 1)
         if saved != self.config.action_repeat:
             raise ModelError(
@@ -499,10 +552,15 @@ class TD3:
             )
         self.actor.load_state_dict(state["actor"])
         self.actor_target.load_state_dict(state["actor_target"])
-        self.critic.load_pair_state(state["critic1"], state["critic2"])
-        self.critic_target.load_pair_state(state["critic1_target"], state["critic2_target"])
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(_twin_optimizer_state(state["critic_optimizer"]))
+        if self.config.memory:
+            self.critic.load_state_dict(state["critic"])
+            self.critic_target.load_state_dict(state["critic_target"])
+            self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        else:
+            self.critic.load_pair_state(state["critic1"], state["critic2"])
+            self.critic_target.load_pair_state(state["critic1_target"], state["critic2_target"])
+            self.critic_optimizer.load_state_dict(_twin_optimizer_state(state["critic_optimizer"]))
         self.buffer.load_state_dict(state["buffer"])
         self.updates = int(state["updates"])
         self.generator.set_state(state["torch_rng"])
@@ -514,7 +572,7 @@ class TD3:
     def load_policy(cls, path: str | Path) -> TD3:
         """A TD3 whose actor comes from a model file; raises ModelError on any bad file."""
         state = load_tensors(path)
-        if state.get("format") != "walker_ros.td3/1":
+        if state.get("format") not in (TD3_FORMAT, LSTM_FORMAT):
             raise ModelError(f"{path}: not a walker_ros TD3 model")
         try:
             known = {f.name for f in dataclasses.fields(TD3Config)}  # older files: more fields

@@ -39,10 +39,17 @@ from walker_ros.learning.hardware import (
     precision_reason,
 )
 from walker_ros.learning.logs import CsvLog, read_csv
-from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, save_tensors
+from walker_ros.learning.td3 import (
+    TD3,
+    TD3Config,
+    deployed,
+    load_tensors,
+    numpy_actor,
+    save_tensors,
+)
 from walker_ros.learning.worker import Worker
-from walker_ros.robot.action_repeat import deployed_act, repeat_of
-from walker_ros.robot.command_history import CommandHistory
+from walker_ros.robot.action_repeat import repeat_of
+from walker_ros.robot.memory import memory_of
 from walker_ros.robot.perturbations import EASING_CONDITIONS, Conditions
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable
 
@@ -241,11 +248,12 @@ class _TD3Run:
             envs = [env()] if callable(env) else env if isinstance(env, list) else [env]
         probe = env() if self.in_worker else envs[0]
         obs_dim, act_dim = probe.observation_space.shape[0], probe.action_space.shape[0]
-        agent_cfg = dataclasses.replace(agent_cfg, action_repeat=repeat_of(probe))
+        agent_cfg = dataclasses.replace(
+            agent_cfg, action_repeat=repeat_of(probe), memory=memory_of(probe)
+        )
         if self.in_worker:
             probe.close()
         self.agent = TD3(obs_dim, act_dim, agent_cfg, cfg.seed, self.device)
-        self.history = CommandHistory.length_for(self.agent.obs_dim)
         self.step, self.episode, self.updates_done = self._resume_or_start()
         self.compiled, reason = choose_compile(cfg.compile)
         if self.compiled:
@@ -372,7 +380,7 @@ class _TD3Run:
     def _request_chunk(self) -> None:
         # The collector's envs already append the command history to the observation; inline,
         # the live networks act.
-        actor = NumpyActor(self.agent.actor) if self.in_worker else self.agent.predict
+        actor = numpy_actor(self.agent.actor) if self.in_worker else self.agent.predict
         self.collector.request(actor, min(self.chunk_steps, self.cfg.total_steps - self.step))
 
     def _add(self, chunk) -> None:
@@ -430,9 +438,8 @@ class _TD3Run:
             save_tensors(target, self.out / f"snapshots/target_{step:07d}.pt")
 
     def _snapshot(self):
-        """The actor as it is now, acting on a plain env (it keeps its own command history)."""
-        actor = NumpyActor(self.agent.actor)  # fast at batch size 1, and picklable
-        return deployed_act(actor, self.history, self.agent.config.action_repeat)
+        """The actor as it is now, as deployed: on a plain env (it keeps its own inputs)."""
+        return deployed(self.agent)  # in numpy: fast at batch size 1, and picklable
 
     def _on_evaluated(self, job: dict, summary: dict) -> None:
         cfg = self.cfg

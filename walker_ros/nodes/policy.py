@@ -237,6 +237,7 @@ def _main(policy: str) -> Callable[[list[str] | None], int]:
 
 random_main = _main("random")
 td3_main = _main("td3")
+lstm_main = _main("lstm")
 qlearning_main = _main("qlearning")
 mc_main = _main("mc")
 ga_main = _main("ga")

@@ -23,9 +23,11 @@ from walker_ros.nodes.parameters import declare
 from walker_ros.nodes.spin import StartupError, run
 from walker_ros.robot.action_repeat import ActionRepeat
 from walker_ros.robot.command_history import HistoryObservation
+from walker_ros.robot.memory import MemoryObservation
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 
-ALGORITHMS = ("td3", "qlearning", "mc", "ga", "dqn")
+ALGORITHMS = ("td3", "lstm", "qlearning", "mc", "ga", "dqn")
+TD3_LEARNERS = ("td3", "lstm")  # lstm: TD3 with memory (TD3Config.memory)
 SOURCES = ("local", "ros")
 
 
@@ -139,8 +141,19 @@ class TrainerNode(Node):
             "the env's own",
             minimum=0.0,
         )
-        if self.algorithm != "td3" and (self.action_repeat != 1 or self.reward_scale != 1.0):
-            raise StartupError("action_repeat and reward_scale are td3's: algorithm:=td3")
+        if self.algorithm not in TD3_LEARNERS and (
+            self.action_repeat != 1 or self.reward_scale != 1.0
+        ):
+            raise StartupError("action_repeat and reward_scale are td3's and lstm's")
+        self.memory = declare_(
+            "lstm.memory",
+            6,
+            "lstm: past steps (observation and command) the LSTM reads before each decision",
+            minimum=1,
+        )
+        self.lstm_units = declare_("lstm.units", 64, "lstm: the LSTM's width", minimum=1)
+        if self.algorithm == "lstm" and self.command_history:
+            raise StartupError("lstm remembers its commands in its window: command_history:=0")
         self.hidden = declare_(
             "hidden", list(recipe.hidden), "td3: the two hidden layer widths of every net"
         )
@@ -346,7 +359,8 @@ class TrainerNode(Node):
 
     def env_spec(self) -> EnvSpec:
         spans = {name: str(span) for name, span in self.conditions.spans.items()}
-        return EnvSpec(self.hardcore, spans, self.command_history, self.action_repeat)
+        memory = self.memory if self.algorithm == "lstm" else 0
+        return EnvSpec(self.hardcore, spans, self.command_history, self.action_repeat, memory)
 
     def make_envs(self, stopped: Callable[[], bool]) -> list:
         if self.source == "local":
@@ -368,6 +382,8 @@ class TrainerNode(Node):
                 raise StartupError(f"{err}: start `walker-ros sim` (any mode) first") from None
             if self.action_repeat > 1:
                 envs = [ActionRepeat(env, self.action_repeat) for env in envs]
+            if self.algorithm == "lstm":
+                envs = [MemoryObservation(env, self.memory) for env in envs]
             if self.command_history:
                 envs = [HistoryObservation(env, self.command_history) for env in envs]
         return envs
@@ -379,12 +395,12 @@ class TrainerNode(Node):
             return self._train_ga(out, stopped)
         if self.algorithm == "dqn":
             return self._train_dqn(out, stopped)
-        if self.algorithm == "td3" and self.source == "local":  # the env is built where it runs
+        if self.algorithm in TD3_LEARNERS and self.source == "local":  # built where it runs
             model = self._train_td3(self.env_spec(), out, stopped)
         else:
             envs = self.make_envs(stopped)
             try:
-                if self.algorithm == "td3":
+                if self.algorithm in TD3_LEARNERS:
                     model = self._train_td3(envs, out, stopped)
                 else:
                     model = self._train_tabular(envs[0], out, stopped)
@@ -403,7 +419,7 @@ class TrainerNode(Node):
             from walker_ros.learning.training import TrainConfig, train_td3
 
         try:
-            init_policy = model_path("td3", self.init_policy) if self.init_policy else None
+            init_policy = model_path(self.algorithm, self.init_policy) if self.init_policy else None
         except ModelError as err:  # neither a file nor a shipped name
             raise StartupError(str(err)) from None
         cfg = TrainConfig(
@@ -440,6 +456,7 @@ class TrainerNode(Node):
             critic_warmup=self.critic_warmup,
             n_step=self.n_step,
             anchor=self.anchor,
+            lstm_units=self.lstm_units,
         )
         try:
             train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)

@@ -24,11 +24,11 @@ class ActionRepeat(gym.Wrapper):
         if repeat < 1:
             raise ValueError(f"action_repeat must be at least 1, got {repeat}")
         super().__init__(env)
-        self.repeat = repeat
+        self.action_repeat = repeat
 
     def step(self, action):
         total, steps, done = 0.0, 0, False
-        while steps < self.repeat and not done:
+        while steps < self.action_repeat and not done:
             obs, reward, terminated, truncated, info = self.env.step(action)
             total, steps = total + float(reward), steps + 1
             done = terminated or truncated
@@ -41,11 +41,10 @@ class ActionRepeat(gym.Wrapper):
 
 def repeat_of(env: gym.Env) -> int:
     """The action repeat of an env (1 where no ActionRepeat wraps it)."""
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, ActionRepeat):
-            return env.repeat
-        env = env.env
-    return 1
+    try:
+        return env.get_wrapper_attr("action_repeat")
+    except AttributeError:
+        return 1
 
 
 class RepeatAct:
