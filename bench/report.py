@@ -97,6 +97,26 @@ def ga_speed_rows(text: str) -> list[Row]:
     ]
 
 
+def memory_speed_rows(text: str) -> list[Row]:
+    figures = lines(
+        r"(?P<name>no memory|LSTM over \d+ steps), (?P<mode>eager|compiled)\s+(?P<rate>{n}) "
+        r"updates/s\s+(?P<ratio>{n})x",
+        text,
+    )
+    if not figures:
+        return []
+    first = figures[0]
+    return [
+        (
+            f"`bench/memory_speed.py`, TD3 updates (fast nets), {row['name']}, {row['mode']}",
+            f"{row['rate']} updates/s",
+            f"{first['name']}, {first['mode']}, {first['rate']} updates/s",
+            f"{row['ratio']}x",
+        )
+        for row in figures[1:]
+    ]
+
+
 def lockstep_rows(text: str) -> list[Row]:
     raw = line(r"raw gymnasium\s+(?P<rate>{n}) steps/s\s+1.00x", text)
     loops = lines(
@@ -353,6 +373,9 @@ BENCHES = {
     "fanout_cost": Bench([], ["--episodes", "1", "--jobs", "2"], fanout_cost_rows),
     "ga_speed": Bench([], ["--generations", "1", "--population", "4"], ga_speed_rows),
     "lockstep": Bench([], ["--seconds", "1"], lockstep_rows),
+    "memory_speed": Bench(
+        [], ["--updates", "5", "--memories", "0", "6", "--no-compile"], memory_speed_rows
+    ),
     "realtime_under_load": Bench(
         ["--episodes", "10"],
         ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8", "--hardcore"],

@@ -24,6 +24,7 @@ SMOKE = {
     "fanout_cost.py": (["--episodes", "1", "--jobs", "2"], "with start and stop"),
     "ga_speed.py": (["--generations", "1", "--population", "4"], "same population"),
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
+    "memory_speed.py": (["--updates", "5", "--memories", "0", "6", "--no-compile"], "ratios:"),
     "recipe_speed.py": (
         ["--steps", "200", "--recipes", "fast", "--precisions", "fp32"],
         "fast-noLN",

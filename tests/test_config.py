@@ -147,3 +147,15 @@ def test_each_ga_stage_file_starts_the_trainer_as_its_recorded_run(
     for key in ("generations", "init_policy"):
         config.pop(key), record.pop(key, None)
     assert config == record
+
+
+@pytest.mark.parametrize(
+    "params_context, name",
+    [(name, name) for name in ("train_hardcore_fast.yaml", "train_lstm.yaml")],
+    indirect=["params_context"],
+)
+def test_the_lever_recipe_files_start_the_trainer_with_every_value(params_context, name):
+    context, nodes = params_context
+    trainer = TrainerNode(context=context)
+    nodes.append(trainer)
+    assert_parameters(trainer, file_parameters(name, "trainer"))
