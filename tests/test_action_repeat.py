@@ -8,7 +8,7 @@ import pytest
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
-from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.collection import Collector, EnvSpec, Exploration
 from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors
 from walker_ros.learning.training import TrainConfig, train_td3
 from walker_ros.robot.action_repeat import ActionRepeat, RepeatAct, repeat_of
@@ -145,3 +145,13 @@ def test_reward_scale_multiplies_what_the_buffer_learns_from(tmp_path):
     # The first 100 steps are uniform-random from the same seed: the same transitions.
     np.testing.assert_array_equal(plain.buffer.obs[:100], scaled.buffer.obs[:100])
     np.testing.assert_allclose(scaled.buffer.rewards[:100], 5.0 * plain.buffer.rewards[:100])
+
+
+def test_a_time_limit_inside_a_decision_is_no_fall_and_bootstraps():
+    env = ActionRepeat(make_env(max_episode_steps=30), 4)  # 7 decisions of 4 steps, one of 2
+    collector = Collector([env], Exploration(4, random_steps=1_000), seed=0, step=0, episode=0)
+    chunk = collector.collect(None, 16)
+    ends = [i for i, outcome in enumerate(chunk.outcomes) if outcome]
+    assert ends == [7, 15] and {chunk.outcomes[i] for i in ends} == {"time_limit"}
+    assert not chunk.terminated.any()  # the buffer bootstraps from where the limit came
+    assert [e["length"] for e in chunk.episodes] == [8, 8]

@@ -315,6 +315,21 @@ def test_robustness_targets_run_on_a_local_ray_as_in_one_process(capsys, monkeyp
     assert all(r["middle"] or r["condition"] in ("nominal", "combined") for r in two)
 
 
+def test_the_next_tier_runs_its_levels_beside_nominal_and_combined(capsys):
+    argv = ["robustness", "--policy", "random", "--episodes", "1", "--jobs", "1", "--json"]
+    assert cli.main([*argv, "--next-tier"]) == 0
+    rows = json.loads(capsys.readouterr().out)["policies"]["random"]
+    levels = [(r["condition"], r["level"]) for r in rows]
+    assert levels == [
+        ("nominal", "-"),
+        ("sensor noise", "0.05"),
+        ("command delay", "60 ms"),
+        ("motor strength", "65%"),
+        ("control rate", "12.5 Hz"),
+        ("combined", "20 ms + noise 0.02 + 90%"),
+    ]
+
+
 @pytest.mark.slow
 def test_robustness_markdown_has_a_column_per_policy(capsys):
     argv = ["robustness", "--policy", "random", "--policy", "mc", "--episodes", "1"]

@@ -1,7 +1,8 @@
 """`walker-ros robustness`: a policy against what real robots bring, row by row.
 
-A fixed suite: nominal, each condition of `walker_ros.robot.perturbations` at two or three levels
-(the middle one is the level the targets name), and a combined row. Every row runs the same
+A fixed suite: nominal, each condition of `walker_ros.robot.perturbations` at two to four levels
+(the middle one is the level the targets name; the next tier's, what a late and weak robot
+brings, are marked too), and a combined row. Every row runs the same
 episodes (`evaluate` from one seed), so rows and policies compare on equal terms. Rows are
 independent pieces: they run as Ray tasks (`walker_ros.evaluation.fanout`), and each records
 the node it ran on.
@@ -29,6 +30,7 @@ class Row:
     values: dict
     x: float = 0.0  # where the level sits on the plot's axis
     middle: bool = False  # the suite's middle level: the one the targets are set at
+    next_tier: bool = False  # a level of the next tier of targets (--next-tier)
 
 
 # Where nominal sits on each condition's axis, and its label (default: 0, "none").
@@ -39,16 +41,19 @@ SUITE = (
     Row("nominal", "-", {}),
     Row("sensor noise", "0.01", observation_noise(0.01), 0.01),
     Row("sensor noise", "0.02", observation_noise(0.02), 0.02, middle=True),
-    Row("sensor noise", "0.05", observation_noise(0.05), 0.05),
+    Row("sensor noise", "0.05", observation_noise(0.05), 0.05, next_tier=True),
     Row("command delay", "20 ms", {"command_delay": 1}, 1, middle=True),
     Row("command delay", "40 ms", {"command_delay": 2}, 2),
+    Row("command delay", "60 ms", {"command_delay": 3}, 3, next_tier=True),
     Row("effort noise", "4 N*m", {"effort_noise": 4.0}, 4),
     Row("effort noise", "8 N*m", {"effort_noise": 8.0}, 8, middle=True),
     Row("motor strength", "60%", {"motor_strength": 0.6}, 0.6),
+    Row("motor strength", "65%", {"motor_strength": 0.65}, 0.65, next_tier=True),
     Row("motor strength", "80%", {"motor_strength": 0.8}, 0.8, middle=True),
     Row("motor strength", "120%", {"motor_strength": 1.2}, 1.2, middle=True),
     Row("control rate", "25 Hz", {"control_period": 2}, 2, middle=True),
     Row("control rate", "16.7 Hz", {"control_period": 3}, 3),
+    Row("control rate", "12.5 Hz", {"control_period": 4}, 4, next_tier=True),
     Row("pushes", "5 N*s", {"push_impulse": 5.0}, 5),
     Row("pushes", "7.5 N*s", {"push_impulse": 7.5}, 7.5, middle=True),
     Row("pushes", "10 N*s", {"push_impulse": 10.0}, 10),
@@ -85,6 +90,11 @@ def run_row(
 def target_rows() -> tuple[Row, ...]:
     """Nominal, the middle levels and the combined row: what the targets are set on."""
     return tuple(r for r in SUITE if r.middle or r.condition in ("nominal", "combined"))
+
+
+def next_tier_rows() -> tuple[Row, ...]:
+    """Nominal, the next tier's levels and the combined row."""
+    return tuple(r for r in SUITE if r.next_tier or r.condition in ("nominal", "combined"))
 
 
 def run_suite(
@@ -182,8 +192,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=100, help="episodes per row (100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every row's episodes (0)")
     fanout.add_arguments(parser, "rows")
-    parser.add_argument(
+    tier = parser.add_mutually_exclusive_group()
+    tier.add_argument(
         "--targets", action="store_true", help="only nominal, the middle levels and combined"
+    )
+    tier.add_argument(
+        "--next-tier",
+        action="store_true",
+        help="only nominal, the next tier's levels (60 ms, 12.5 Hz, 65%%, noise 0.05), combined",
     )
     parser.add_argument(
         "--condition",
@@ -214,7 +230,7 @@ def main(args: argparse.Namespace) -> int:
     for policy, model in zip(args.policy, models):
         load_act(policy, model, args.seed)  # a bad model is one line before any work
     results: dict[str, list[dict]] = {}
-    rows = target_rows() if args.targets else SUITE
+    rows = target_rows() if args.targets else next_tier_rows() if args.next_tier else SUITE
     if args.condition:
         unknown = [c for c in args.condition if c not in CONDITION_NAMES]
         if unknown:
