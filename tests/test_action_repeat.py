@@ -9,7 +9,7 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
 from walker_ros.learning.collection import Collector, EnvSpec, Exploration
-from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors
+from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, training_record
 from walker_ros.learning.training import TrainConfig, train_td3
 from walker_ros.robot.action_repeat import ActionRepeat, RepeatAct, repeat_of
 from walker_ros.robot.walker_env import make_env
@@ -128,6 +128,12 @@ def test_the_trained_file_gives_the_same_returns_through_ros(repeat_model, monke
     through_ros = evaluate_through_ros(load_act("td3", repeat_model), 2, seed=6)
     assert through_ros.returns == local.returns
     assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
+
+
+def test_a_snapshot_records_env_steps_as_k_per_decision(tmp_path):
+    train(tmp_path, EnvSpec(action_repeat=3), total_steps=200, snapshot_interval=100)
+    record = training_record(tmp_path / "snapshots/actor_0000200.pt")
+    assert record["decisions"] == 200 and record["env_steps"] == 600
 
 
 def test_a_run_resumes_only_with_its_own_action_repeat(tmp_path):

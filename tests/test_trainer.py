@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from walker_ros import contract
 from walker_ros.deployment.models import model_path
 from walker_ros.learning.tabular import MonteCarlo, QLearning
-from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, load_tensors
+from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, load_tensors, training_record
 from walker_ros.learning.training import train_tabular
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
@@ -100,6 +100,8 @@ def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path
     assert not same("actor_0000300.pt", "target_0000300.pt")  # the average lags (tau 0.005)
     for name in names:
         assert TD3.load_policy(out / "snapshots" / name).predict(make_obs()).shape == (4,)
+    record = training_record(out / "snapshots/target_0000200.pt")  # its budget goes with it
+    assert record["decisions"] == record["env_steps"] == 200 and record["wall_s"] > 0
 
 
 def test_stop_request_checkpoints_and_returns(ros, tmp_path):

@@ -281,6 +281,17 @@ def test_plot_writes_a_png(tmp_path, capsys, extra):
         assert png.format == "PNG" and png.size == (900, 700)
 
 
+def test_a_run_with_action_repeat_is_drawn_against_env_steps(tmp_path):
+    from walker_ros.cli.plot import read_run
+
+    write_run(tmp_path / "run")
+    plain = read_run(tmp_path / "run")
+    (tmp_path / "run" / "config.json").write_text('{"td3": {"action_repeat": 3}}')
+    repeated = read_run(tmp_path / "run")  # the logs count decisions of 3 env steps each
+    np.testing.assert_array_equal(repeated.step, 3 * plain.step)
+    np.testing.assert_array_equal(repeated.eval_step, 3 * plain.eval_step)
+
+
 def test_plot_without_evaluations_still_draws(tmp_path):
     write_run(tmp_path / "run", episodes=5, evals=0)
     assert cli.main(["plot", str(tmp_path / "run"), str(tmp_path / "p.png")]) == 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -102,17 +103,27 @@ def read_run(train_dir: Path) -> Curves:
     evals = []  # tabular runs have no evaluations during training
     if (train_dir / "evals.csv").exists():
         evals = _read_csv(train_dir / "evals.csv", ("step", "episode", "mean", "min", "max"))
+    repeat = _action_repeat(train_dir)  # the logs count decisions, each `repeat` env steps
     return Curves(
         episode=np.array([float(r["episode"]) for r in rows]),
-        step=np.array([float(r["step"]) for r in rows]),
+        step=np.array([float(r["step"]) * repeat for r in rows]),
         score=np.array([float(r["return"]) for r in rows]),
         outcome=[r["outcome"] for r in rows],
         eval_episode=np.array([float(r["episode"]) for r in evals]),
-        eval_step=np.array([float(r["step"]) for r in evals]),
+        eval_step=np.array([float(r["step"]) * repeat for r in evals]),
         eval_mean=np.array([float(r["mean"]) for r in evals]),
         eval_min=np.array([float(r["min"]) for r in evals]),
         eval_max=np.array([float(r["max"]) for r in evals]),
     )
+
+
+def _action_repeat(train_dir: Path) -> int:
+    """The run's action repeat from its config.json (1 where it has none)."""
+    try:
+        config = json.loads((train_dir / "config.json").read_text())
+        return int(config.get("td3", {}).get("action_repeat", 1))
+    except (OSError, ValueError, AttributeError):
+        return 1
 
 
 def _read_csv(path: Path, needed: tuple[str, ...]) -> list[dict[str, str]]:

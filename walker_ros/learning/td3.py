@@ -585,6 +585,11 @@ class TD3:
         return agent
 
 
+def training_record(path: str | Path) -> dict:
+    """What a shipped policy file says of its training (env steps, wall_s), if anything."""
+    return dict(load_tensors(path).get("record", {}))
+
+
 def _called_with(module: nn.Module, params: dict):
     """`module` as a function of its inputs, with `params` in place of its parameters."""
     return lambda *inputs: functional_call(module, params, inputs)

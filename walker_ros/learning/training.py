@@ -433,9 +433,14 @@ class _TD3Run:
             self._save_checkpoint()
         if _crossed(before, step, cfg.snapshot_interval):
             (self.out / "snapshots").mkdir(exist_ok=True)
-            save_tensors(self.agent.policy_state(), self.out / f"snapshots/actor_{step:07d}.pt")
-            target = self.agent.policy_state(target=True)
-            save_tensors(target, self.out / f"snapshots/target_{step:07d}.pt")
+            record = {
+                "env_steps": step * self.agent.config.action_repeat,
+                "decisions": step,
+                "wall_s": round(time.perf_counter() - self.start_time, 1),
+            }
+            for name, target in (("actor", False), ("target", True)):
+                state = self.agent.policy_state(target) | {"record": record}
+                save_tensors(state, self.out / f"snapshots/{name}_{step:07d}.pt")
 
     def _snapshot(self):
         """The actor as it is now, as deployed: on a plain env (it keeps its own inputs)."""
