@@ -626,7 +626,7 @@ def test_every_ros_parameter_in_the_docs_is_declared(ros, tmp_path):
 def test_every_launch_argument_in_the_docs_is_declared():
     walk = launch_arguments("walk.launch.py")
     assert {"policy", "model", "real_time_factor", "record", "rviz"} <= set(walk)
-    assert walk["policy"] == ("td3", "qlearning", "mc", "ga", "dqn", "random")
+    assert walk["policy"] == ("td3", "lstm", "qlearning", "mc", "ga", "dqn", "random")
     problems = launch_problems([*doc_commands(), *doc_inline_commands()])
     assert not problems, "launch arguments not declared:\n" + "\n".join(problems)
 

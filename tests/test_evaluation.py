@@ -28,6 +28,7 @@ def leaning(obs):
         (lambda: load_act("random", seed=8), 3),
         (lambda: leaning, 4),  # each step's action depends on that very observation
         (lambda: load_act("td3"), 1),
+        (lambda: load_act("lstm"), 1),
         (lambda: load_act("dqn"), 1),
         (lambda: load_act("ga"), 1),
     ],

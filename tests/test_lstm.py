@@ -55,20 +55,23 @@ def test_the_deployed_act_reads_the_window_training_saw():
     env = MemoryObservation(make_env(), 3)
     raw = make_env()
     deployed = MemoryAct(actor(seen_deployed), 3, 24)
-    train_actor = actor(seen_in_training)
+    train_actor, actions = actor(seen_in_training), []
     for episode in range(2):  # the window empties at each episode's start
         x, _ = env.reset(seed=episode)
         obs, _ = raw.reset(seed=episode)
         deployed.reset()
         for _ in range(10):
             action = train_actor(x)
+            actions.append(action)
             np.testing.assert_array_equal(deployed(obs), action)
             x = env.step(action)[0]
             obs = raw.step(action)[0]
     np.testing.assert_array_equal(np.array(seen_deployed), np.array(seen_in_training))
     first = seen_in_training[10]  # an episode's first input: its observation, then zeros
     assert first.shape == (24 + 3 * 28,) and not first[24:].any() and first[:24].any()
-    np.testing.assert_array_equal(seen_in_training[2][-28:-4], seen_in_training[1][:24])
+    newest = seen_in_training[2][-28:]  # step 2 remembers step 1: what it saw and sent
+    np.testing.assert_array_equal(newest[:24], seen_in_training[1][:24])
+    np.testing.assert_allclose(newest[24:], actions[1], rtol=1e-6)
 
 
 @pytest.fixture(scope="module")

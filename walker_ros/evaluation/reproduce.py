@@ -3,9 +3,9 @@
 Random control, Monte Carlo and Q-learning are rerun from scratch (sizes are flags; the
 defaults are the paper's 1000 episodes); TD3 is the shipped nominal model (td3.pt, trained on
 the plain env as the paper's) evaluated as the paper did (25 episodes), plus its training
-run's record when given. The genetic algorithm and the DQN, the paper's future work, are their
-shipped models with the budgets they were trained in. Learning curves go to PNGs like the
-paper's figures 5-8.
+run's record when given. The genetic algorithm, the DQN and TD3 with an LSTM, the paper's
+future work, are their shipped models with the budgets they were trained in. Learning curves
+go to PNGs like the paper's figures 5-8.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.dqn import GreedyPolicy
 from walker_ros.learning.evolution import EvolvedPolicy
+from walker_ros.learning.td3 import training_record
 from walker_ros.learning.training import train_tabular
 from walker_ros.robot.walker_env import make_env
 
@@ -28,6 +29,7 @@ from walker_ros.robot.walker_env import make_env
 FUTURE_WORK = {
     "ga": ("Genetic algorithm (shipped ga.npz)", EvolvedPolicy.record),
     "dqn": ("DQN (shipped dqn.pt)", GreedyPolicy.record),
+    "lstm": ("TD3 with an LSTM (shipped lstm.pt)", training_record),
 }
 
 # Seed paper, tables 1-5 (mean and max return).
@@ -70,7 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=100,
         help="episodes to evaluate each shipped model of the paper's future work: the genetic "
-        "algorithm, the DQN (default: 100)",
+        "algorithm, the DQN, TD3 with an LSTM (default: 100)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of every experiment")
 
@@ -107,8 +109,8 @@ def main(args: argparse.Namespace) -> int:
         _plot(args.td3_run, out / "td3.png", "TD3: training episodes and evaluations")
     # The paper's future work ("Deep Q-Learning, LSTMs, and Genetic Algorithms"): the shipped
     # models and the budgets they were trained in.
-    for key, name in (("ga", "genetic algorithm"), ("dqn", "DQN")):
-        progress(f"{name}: evaluating the shipped model over {args.future_episodes} episodes")
+    for key, (name, _) in FUTURE_WORK.items():
+        progress(f"{name}: evaluating it over {args.future_episodes} episodes")
         results[key] = evaluate(load_act(key), args.future_episodes, args.seed).summary()
         results[key]["training"] = FUTURE_WORK[key][1](model_path(key))
     (out / "results.json").write_text(json.dumps(results, indent=2))
@@ -145,10 +147,9 @@ def _budget(record: dict) -> str:
     """A shipped model's training budget from its file's record."""
     if "stages" in record:
         return f"{record['stages']}; {record['wall_s'] / 60:.0f} min in all"
+    steps = f"{record['env_steps'] if 'env_steps' in record else record['step']:,} env steps"
     if "generation" in record:
-        steps = f"{record['generation'] + 1} generations, {record['env_steps']:,} env steps"
-    else:
-        steps = f"{record['step']:,} env steps"
+        steps = f"{record['generation'] + 1} generations, {steps}"
     return f"{steps}, {record['wall_s'] / 60:.0f} min"
 
 

@@ -9,6 +9,7 @@ MODELS_DIR = Path(__file__).resolve().parent
 # every row of the robustness suite, nominal included (docs/models.md).
 SHIPPED = {
     "td3": {"robust": "td3_robust.pt", "nominal": "td3.pt", "hardcore": "td3_hardcore.pt"},
+    "lstm": {"nominal": "lstm.pt"},
     "qlearning": {"nominal": "qlearning.npz"},
     "mc": {"nominal": "monte_carlo.npz"},
     "ga": {"nominal": "ga.npz"},
