@@ -1,9 +1,10 @@
-# The hardcore walker from scratch (docs/models.md, "Hardcore from scratch"): the fast recipe
+# The hardcore walker from scratch (docs/models.md, "td3_hardcore.pt"): the fast recipe
 # (128-128 nets, layer-normalised critics, compiled updates) with the levers of the best
 # published hardcore walkers: each decision held for 3 env steps (action_repeat), training
 # rewards x5 and no fall penalty (Tianshou's SAC recipe), and a replay buffer of 1M
 # decisions. total_steps counts decisions: 3.4M of them are about 10M env steps. It
 # checkpoints every 50k decisions, so it trains across several runs: the same command resumes.
+# The shipped td3_hardcore.pt is its Polyak target at 1.7M decisions (88 min on 2 cores).
 #   walker-ros trainer --ros-args --params-file config/train_hardcore_fast.yaml
 trainer:
   ros__parameters:

@@ -150,12 +150,29 @@ def test_each_ga_stage_file_starts_the_trainer_as_its_recorded_run(
 
 
 @pytest.mark.parametrize(
-    "params_context, name",
-    [(name, name) for name in ("train_hardcore_fast.yaml", "train_lstm.yaml")],
+    "params_context, name, run",
+    [
+        ("train_hardcore_fast.yaml", "train_hardcore_fast.yaml", "td3_hardcore_fast_run"),
+        ("train_lstm.yaml", "train_lstm.yaml", "lstm_run"),
+    ],
     indirect=["params_context"],
 )
-def test_the_lever_recipe_files_start_the_trainer_with_every_value(params_context, name):
+def test_the_lever_recipe_files_start_the_trainer_as_the_shipped_models_run(
+    params_context, name, run
+):
     context, nodes = params_context
     trainer = TrainerNode(context=context)
     nodes.append(trainer)
     assert_parameters(trainer, file_parameters(name, "trainer"))
+    train, td3 = recorded(run, "train"), recorded(run, "td3")
+    assert (trainer.hardcore, trainer.reward_scale) == (train["hardcore"], train["reward_scale"])
+    assert (trainer.total_steps, trainer.seed) == (train["total_steps"], train["seed"])
+    assert (trainer.action_repeat, trainer.buffer_size) == (
+        td3["action_repeat"],
+        td3["buffer_size"],
+    )
+    assert (trainer.hidden, trainer.layer_norm) == (td3["hidden"], td3["layer_norm"])
+    if trainer.algorithm == "lstm":
+        assert (trainer.memory, trainer.lstm_units) == (td3["memory"], td3["lstm_units"])
+    else:
+        assert td3["memory"] == 0

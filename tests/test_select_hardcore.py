@@ -30,3 +30,7 @@ def test_it_scores_every_snapshot_on_the_hardcore_terrain(select_hardcore, tmp_p
     assert [line.split(",")[:2] for line in lines[1:3]] == [["100", "actor"], ["100", "target"]]
     assert lines[3].startswith("# chosen: ") and lines[3].endswith("_0000100.pt")
     assert select_hardcore.main([str(tmp_path / "none")]) == 2
+    only = ["--only", "target", "--episodes", "1", "--jobs", "1"]
+    assert select_hardcore.main([str(tmp_path), *only]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(",")[:2] for line in lines[1:-1]] == [["100", "target"]]

@@ -4,7 +4,7 @@ a selection seed; the highest mean wins, then the fewest falls. Prints one CSV l
 snapshot and the choice. Not a test.
 
 Usage: python tools/select_hardcore.py RUN/snapshots [--episodes 30] [--seed 2000000]
-       [--from-step 0] [--jobs 2] [--address HOST:PORT] > selection.csv
+       [--from-step 0] [--only target] [--jobs 2] [--address HOST:PORT] > selection.csv
 
 Snapshots are independent pieces: they run as Ray tasks (walker_ros.evaluation.fanout).
 """
@@ -42,10 +42,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=2_000_000)
     parser.add_argument("--from-step", type=int, default=0)
+    parser.add_argument(
+        "--only", choices=("actor", "target"), help="score only the actors or their averages"
+    )
     fanout.add_arguments(parser, "snapshots")
     args = parser.parse_args(argv)
     paths = sorted(p for p in args.snapshots.glob("*.pt") if SNAPSHOT.fullmatch(p.name))
     paths = [p for p in paths if int(SNAPSHOT.fullmatch(p.name)["step"]) >= args.from_step]
+    paths = [p for p in paths if args.only in (None, SNAPSHOT.fullmatch(p.name)["actor"])]
     if not paths:
         print(f"error: no snapshots in {args.snapshots}", file=sys.stderr)
         return 2
