@@ -109,10 +109,10 @@ def main(args: argparse.Namespace) -> int:
         _plot(args.td3_run, out / "td3.png", "TD3: training episodes and evaluations")
     # The paper's future work ("Deep Q-Learning, LSTMs, and Genetic Algorithms"): the shipped
     # models and the budgets they were trained in.
-    for key, (name, _) in FUTURE_WORK.items():
+    for key, (name, record_of) in FUTURE_WORK.items():
         progress(f"{name}: evaluating it over {args.future_episodes} episodes")
         results[key] = evaluate(load_act(key), args.future_episodes, args.seed).summary()
-        results[key]["training"] = FUTURE_WORK[key][1](model_path(key))
+        results[key]["training"] = record_of(model_path(key))
     (out / "results.json").write_text(json.dumps(results, indent=2))
 
     print(f"{'experiment':<34} {'paper':>9} {'max':>8}   walker_ros mean, max (fall rate)")
