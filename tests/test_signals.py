@@ -116,6 +116,27 @@ def test_a_start_up_stop_inside_a_box2d_constructor_leaves_no_broken_object():
     assert "Traceback" not in output and "Exception ignored" not in output, output
 
 
+# torch's import runs Python from C++: a KeyboardInterrupt raised there is a pybind11 error
+# that aborts the process (exit -6). A policy node loads its model inside exits_at_once().
+SIGNAL_INSIDE_A_TORCH_IMPORT = """
+    import os, signal, sys
+    from walker_ros.nodes import stopping
+
+    stopping.install()
+    with stopping.exits_at_once():
+        os.kill(os.getpid(), signal.SIGTERM)
+        import torch  # the retries (SIGALRM) land in here if the signal did not end it at once
+    print("the block went on")
+    sys.exit(3)
+"""
+
+
+def test_a_start_up_stop_inside_a_torch_import_exits_at_once_and_cleanly():
+    code, output = finished_script(SIGNAL_INSIDE_A_TORCH_IMPORT, timeout=60)
+    assert code == 0, output
+    assert "went on" not in output and "terminate called" not in output, output
+
+
 # A clean-up that hangs: the stop dumps the stacks after STOP_DEADLINE; a second signal at once
 # continues it, one after ESCALATION_GRACE ends it.
 SLOW_CLEAN_UP = """

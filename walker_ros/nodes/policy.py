@@ -17,6 +17,7 @@ from walker_ros.contract import Act
 from walker_ros.deployment.models import SHIPPED, default_model
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
+from walker_ros.nodes import stopping
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
 from walker_ros.nodes.parameters import declare, declare_names
 from walker_ros.nodes.spin import STEADY_CLOCK, StartupError, run
@@ -218,7 +219,8 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
             default = str(default_model(policy)) if policy in SHIPPED else ""
             model = declare(node, "model", default, "model file (default: the shipped one)")
         try:
-            act = load_act(policy, model, seed)
+            with stopping.exits_at_once():  # a KeyboardInterrupt in torch's C++ import aborts
+                act = load_act(policy, model, seed)
         except ModelError as err:
             raise StartupError(str(err)) from None
         if model:

@@ -42,6 +42,7 @@ class _State:
     interrupted = False
     deferring = 0  # nested deferred() blocks running
     deferred_interrupt = False
+    exiting = 0  # nested exits_at_once() blocks running
 
 
 def install() -> None:
@@ -106,8 +107,25 @@ def deferred() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+@contextmanager
+def exits_at_once() -> Iterator[None]:
+    """A start-up stop inside the block ends the process there, exit code 0: for imports whose
+    C++ aborts when a KeyboardInterrupt passes through it (torch's), where nothing is kept yet
+    and waiting for the block's end would outlast the stop's deadline."""
+    _State.exiting += 1
+    try:
+        yield
+    finally:
+        _State.exiting -= 1
+
+
 def _interrupt() -> None:
-    """Raise the start-up KeyboardInterrupt now, or at the end of a deferred() block."""
+    """Raise the start-up KeyboardInterrupt now, or at the end of a deferred() block; inside
+    exits_at_once(), exit now."""
+    if _State.exiting:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
     if _State.deferring:
         _State.deferred_interrupt = True
     else:
