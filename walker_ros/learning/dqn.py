@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.td3 import load_tensors
+from walker_ros.learning.td3 import load_tensors, training_record
 
 FORMAT = "walker_ros.dqn/1"  # the policy file's kind, checked on load
 
@@ -95,10 +95,7 @@ class GreedyPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.bins[self.bin_indices(obs)]
 
-    @staticmethod
-    def record(path: str | Path) -> dict:
-        """What the file says of its training (step, wall_s)."""
-        return dict(load_tensors(path).get("record", {}))
+    record = staticmethod(training_record)  # what the file says of its training (step, wall_s)
 
     @classmethod
     def load(cls, path: str | Path) -> GreedyPolicy:
