@@ -12,6 +12,7 @@ from walker_ros.learning.collection import Collector, EnvSpec, Exploration
 from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, training_record
 from walker_ros.learning.training import TrainConfig, train_td3
 from walker_ros.robot.action_repeat import ActionRepeat, RepeatAct, repeat_of
+from walker_ros.robot.perturbations import Conditions
 from walker_ros.robot.walker_env import make_env
 from walker_ros.testing import next_domain_id
 
@@ -93,6 +94,46 @@ def test_the_deployed_act_decides_every_kth_observation_and_restarts_each_episod
     assert act(np.full(24, 9.0))[0] == 9 and Inner.resets == 1
 
 
+def decisions(repeat: int, period: int, calls: int = 7) -> list[int]:
+    """The physics steps a RepeatAct decides at when it sees every `period`-th one."""
+    decided = []
+
+    def inner(obs):
+        decided.append(int(obs[0]))
+        return np.zeros(4, dtype=np.float32)
+
+    act = RepeatAct(inner, repeat)
+    for step in range(0, calls * period, period):
+        act.at(step)
+        act(np.full(24, float(step)))
+    return decided
+
+
+@pytest.mark.parametrize(
+    ("repeat", "period", "expected"),
+    [
+        (3, 1, [0, 3, 6]),  # at 50 Hz: every 3rd step, as trained
+        (3, 2, [0, 2, 4, 6, 8, 10, 12]),  # 25 Hz: 40 ms is as near 60 ms as 80 ms is
+        (4, 2, [0, 4, 8, 12]),  # 25 Hz: every 80 ms, as trained
+        (4, 3, [0, 3, 6, 9, 12, 15, 18]),  # 16.7 Hz: 60 ms, not 120 ms
+        (4, 4, [0, 4, 8, 12, 16, 20, 24]),  # 12.5 Hz: every observation, as trained
+    ],
+)
+def test_the_deployed_act_decides_every_k_physics_steps_at_any_control_rate(
+    repeat, period, expected
+):
+    assert decisions(repeat, period) == expected
+
+
+def test_the_deployed_act_decides_when_its_clock_goes_back():
+    decided = []
+    act = RepeatAct(lambda obs: decided.append(obs[0]) or np.zeros(4, np.float32), 3)
+    for step in (100, 101, 5, 6):  # a sim restarted at step 5
+        act.at(step)
+        act(np.full(24, float(step)))
+    assert decided == [100, 5]
+
+
 @pytest.fixture(scope="module")
 def repeat_model(tmp_path_factory):
     """A tiny TD3 trained with action_repeat 3 (its actor acts from step 100 on)."""
@@ -126,6 +167,17 @@ def test_the_trained_file_gives_the_same_returns_through_ros(repeat_model, monke
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
     local = evaluate(load_act("td3", repeat_model), 2, seed=6)
     through_ros = evaluate_through_ros(load_act("td3", repeat_model), 2, seed=6)
+    assert through_ros.returns == local.returns
+    assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
+
+
+def test_the_trained_file_gives_the_same_returns_through_ros_at_25_hz(repeat_model, monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
+    at_25_hz = Conditions.parse({"control_period": 2})
+    local = evaluate(load_act("td3", repeat_model), 2, seed=6, conditions=at_25_hz)
+    through_ros = evaluate_through_ros(
+        load_act("td3", repeat_model), 2, seed=6, conditions=at_25_hz
+    )
     assert through_ros.returns == local.returns
     assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
 

@@ -113,6 +113,11 @@ def stamp_ns(t: Time) -> int:
     return t.sec * 1_000_000_000 + t.nanosec
 
 
+def step_of(ns: int) -> int:
+    """The global physics step a stamp (in ns) is of: stamp()'s inverse."""
+    return round(ns / round(DT * 1e9))
+
+
 # The six per-step messages an observation is rebuilt from: (field, type, topic).
 SENSOR_TOPICS = (
     ("joint_states", JointState, JOINT_STATES),

@@ -54,16 +54,23 @@ def evaluate(
         sim.reset(seed=seed if index == 0 else None)
     result = Evaluation()
     reset = getattr(act, "reset", None)
+    clock = getattr(act, "at", None)  # an act that keeps time (RepeatAct)
+
+    def answer(step) -> np.ndarray:
+        if clock is not None:
+            clock(sim.episode_steps)  # the physics step this observation is of
+        return act(sensed(step))
+
     for index in range(first, first + episodes):
         step = sim.reset(seed=seed if index == 0 else None)
         if reset is not None:
             reset()  # as a policy node does at each episode's first observation
         total = 0.0
         while not step.done:
-            action = np.clip(act(sensed(step)), -1.0, 1.0).astype(np.float32)
+            action = np.clip(answer(step), -1.0, 1.0).astype(np.float32)
             step = sim.step(action)
             total += step.reward
-        act(sensed(step))  # a policy node answers the last observation too (its RNG moves on)
+        answer(step)  # a policy node answers the last observation too (its RNG moves on)
         n = sim.episode_steps
         result.add(total, step.outcome, n, sim.fell_at(step))
         if on_episode is not None:

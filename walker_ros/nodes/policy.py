@@ -73,7 +73,8 @@ class PolicyNode(Node):
     """Rebuilds the observation with the shared contract and commands `act(obs)`.
 
     `act` may have a `reset()`: it is called before the first observation of every episode
-    (the sim's `episode` message says where one ended). `last_action` is the last command
+    (the sim's `episode` message says where one ended), and an `at(step)`: it is told the
+    physics step each observation is of, from its stamp. `last_action` is the last command
     sent, as an action in [-1, 1] (zeros before the first). Parameters: `control_period`
     (s, default 0.02) and `latency_budget` (fraction of it, default 0.5): one warning when an
     `act` call takes longer than their product.
@@ -107,6 +108,7 @@ class PolicyNode(Node):
         self.sync = StampSync(self.on_observation)
         subscribe_sensors(self, self.sync)
         self.reset_act = getattr(self.act, "reset", None)
+        self.clock = getattr(self.act, "at", None)  # an act that keeps time (RepeatAct)
         self.reset_due, self.episode_end = True, -1
         if self.reset_act is not None:
             self.create_subscription(
@@ -150,6 +152,8 @@ class PolicyNode(Node):
             self.reset_due = False  # a later stamp (or an earlier one: a restarted sim)
             self.reset_act()
         obs = cdr.to_observation(frames)
+        if self.clock is not None:
+            self.clock(contract.step_of(t))  # lockstep at control_period p: every p-th step
         start = time.perf_counter()
         action = self.act(obs)
         elapsed = time.perf_counter() - start

@@ -48,26 +48,44 @@ def repeat_of(env: gym.Env) -> int:
 
 
 class RepeatAct:
-    """`act(obs)` that asks `act` at the first observation of an episode and every
-    `repeat`-th one after, and sends the command it holds in between. `reset()` (a policy
-    node calls it at each episode's first observation) starts the count again and resets
-    `act` where it has a reset of its own."""
+    """`act(obs)` that asks `act` at the first observation of an episode and then at the
+    observation nearest `repeat` physics steps after its last decision, and sends the command
+    it holds in between. It counts one physics step per observation unless `at(step)` tells
+    it the step of the next one (a lockstep sim at control_period p answers every p-th step):
+    at any control rate the model then decides about as often as it was trained, and never
+    holds a command longer than the rate makes it. `reset()` (a policy node calls it at each
+    episode's first observation) starts again and resets `act` where it has a reset of its own."""
 
     def __init__(self, act: Callable[[np.ndarray], np.ndarray], repeat: int):
         self.act, self.repeat = act, repeat
-        self.since_decision = 0
+        self.now = 0  # the physics step of the next observation (only differences count)
+        self.decided_at: int | None = None
+        self.called_at: int | None = None
         self.held = np.zeros(0, dtype=np.float32)
 
     def reset(self) -> None:
-        self.since_decision = 0
+        self.decided_at = self.called_at = None
         if hasattr(self.act, "reset"):
             self.act.reset()
 
+    def at(self, step: int) -> None:
+        """The next observation is of physics step `step`."""
+        self.now = step
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        if self.since_decision % self.repeat == 0:
-            self.held = self.act(obs)
-        self.since_decision += 1
+        if self.due():
+            self.held, self.decided_at = self.act(obs), self.now
+        self.called_at, self.now = self.now, self.now + 1
         return self.held
+
+    def due(self) -> bool:
+        """Due when this observation is at least as near `repeat` steps after the last
+        decision as the next one (as far on as this one is from the one before) will be, and
+        when the clock went back (a restarted sim)."""
+        if self.decided_at is None or self.called_at is None:
+            return True
+        elapsed, spacing = self.now - self.decided_at, self.now - self.called_at
+        return elapsed < 0 or 2 * elapsed >= 2 * self.repeat - spacing
 
 
 def deployed_act(actor: Callable[[np.ndarray], np.ndarray], history: int, repeat: int):
