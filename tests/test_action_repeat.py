@@ -4,6 +4,7 @@ so, in process or through ROS."""
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
@@ -180,6 +181,25 @@ def test_the_trained_file_gives_the_same_returns_through_ros_at_25_hz(repeat_mod
     )
     assert through_ros.returns == local.returns
     assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
+
+
+def test_a_file_set_to_decide_more_often_does_so_everywhere(repeat_model, tmp_path, capsys):
+    tool = load_script("tools/decide_every.py")
+    model = tmp_path / "every2.pt"
+    model.write_bytes(repeat_model.read_bytes())
+    assert tool.main([str(model), "2"]) == 0
+    assert "decides every 2 steps (learned with action_repeat 3)" in capsys.readouterr().out
+    act = load_act("td3", model)
+    assert isinstance(act, RepeatAct) and act.repeat == 2
+    # As deciding at 25 Hz does: the same physics and observations, step for step.
+    at_25_hz = evaluate(
+        load_act("td3", repeat_model), 2, 6, conditions=Conditions.parse({"control_period": 2})
+    )
+    every_2 = evaluate(act, 2, seed=6)
+    assert every_2.returns == pytest.approx(at_25_hz.returns) and every_2.steps == at_25_hz.steps
+    assert tool.main([str(model), "0"]) == 0 and load_act("td3", model).repeat == 3
+    assert tool.main([str(model), "-1"]) == 2 and tool.main([str(tmp_path / "none.pt")]) == 2
+    assert "error: " in capsys.readouterr().err
 
 
 def test_a_snapshot_records_env_steps_as_k_per_decision(tmp_path):

@@ -72,15 +72,16 @@ def test_a_model_with_a_command_history_takes_the_longer_input(tmp_path):
         np.testing.assert_allclose(onnx_act(obs), numpy_act(obs), atol=1e-5)
 
 
-def test_an_exported_action_repeat_decides_as_the_torch_file_does(tmp_path):
-    agent = TD3(24 + 4, 4, TD3Config(hidden=(16, 16), buffer_size=1, action_repeat=3))
+@pytest.mark.parametrize(("decide_every", "deployed"), [(0, 3), (2, 2)])
+def test_an_exported_action_repeat_decides_as_the_torch_file_does(tmp_path, decide_every, deployed):
+    config = TD3Config(hidden=(16, 16), buffer_size=1, action_repeat=3, decide_every=decide_every)
     model = tmp_path / "repeat.pt"
-    save_tensors(agent.policy_state(), model)
+    save_tensors(TD3(24 + 4, 4, config).policy_state(), model)
     out = tmp_path / "repeat.onnx"
     assert cli.main(["export", "--policy", "td3", "--model", str(model), str(out)]) == 0
-    assert OnnxActor(out).action_repeat == 3
+    assert OnnxActor(out).action_repeat == deployed
     onnx_act, numpy_act = load_act("onnx", str(out)), load_act("td3", str(model))
-    assert isinstance(onnx_act, RepeatAct) and onnx_act.repeat == 3
+    assert isinstance(onnx_act, RepeatAct) and onnx_act.repeat == numpy_act.repeat == deployed
     rng = np.random.default_rng(0)
     for obs in rng.normal(size=(20, 24)).astype(np.float32):
         np.testing.assert_allclose(onnx_act(obs), numpy_act(obs), atol=1e-5)

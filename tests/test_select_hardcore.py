@@ -26,7 +26,7 @@ def test_it_scores_every_snapshot_on_the_hardcore_terrain(select_hardcore, tmp_p
         save_tensors(agent.policy_state(), tmp_path / name)
     assert select_hardcore.main([str(tmp_path), "--episodes", "1", "--jobs", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0] == "step,actor,mean,std,fall_rate,finish_rate"
+    assert lines[0] == "step,actor,mean,std,fall_rate,finish_rate,decide_every"
     assert [line.split(",")[:2] for line in lines[1:3]] == [["100", "actor"], ["100", "target"]]
     assert lines[3].startswith("# chosen: ") and lines[3].endswith("_0000100.pt")
     assert select_hardcore.main([str(tmp_path / "none")]) == 2
@@ -34,3 +34,13 @@ def test_it_scores_every_snapshot_on_the_hardcore_terrain(select_hardcore, tmp_p
     assert select_hardcore.main([str(tmp_path), *only]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [line.split(",")[:2] for line in lines[1:-1]] == [["100", "target"]]
+
+
+def test_it_scores_chosen_snapshots_deciding_as_told(select_hardcore, tmp_path, capsys):
+    config = TD3Config(hidden=(8, 8), buffer_size=1, action_repeat=3)
+    for step in (100, 200):
+        save_tensors(TD3(24, 4, config).policy_state(), tmp_path / f"target_{step:07d}.pt")
+    args = ["--steps", "200", "--decide-every", "2", "--episodes", "1", "--jobs", "1"]
+    assert select_hardcore.main([str(tmp_path), *args]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3 and lines[1].startswith("200,target,") and lines[1].endswith(",2")

@@ -114,9 +114,9 @@ def export_td3(model: str | Path, out: str | Path) -> Path:
             dynamic_shapes=({0: torch.export.Dim("batch")},),
             verbose=False,
         )
-    if agent.config.action_repeat > 1:
+    if agent.config.deployed_repeat > 1:
         graph = onnx.load(out)
         entry = graph.metadata_props.add()
-        entry.key, entry.value = REPEAT_KEY, str(agent.config.action_repeat)
+        entry.key, entry.value = REPEAT_KEY, str(agent.config.deployed_repeat)
         onnx.save(graph, out)
     return out

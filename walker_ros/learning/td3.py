@@ -81,6 +81,15 @@ class TD3Config:
     action_repeat: int = 1
     """50 Hz steps each decision holds its command for (the training env's ActionRepeat,
     recorded so the deployed act decides as often: RepeatAct)."""
+    decide_every: int = 0
+    """50 Hz steps between the deployed act's decisions; 0: action_repeat's. Training never
+    reads it: it is set in a file after training (tools/decide_every.py) where selection
+    episodes found the model walks better deciding more often than it learned to."""
+
+    @property
+    def deployed_repeat(self) -> int:
+        """How often the deployed act decides (RepeatAct): decide_every, else action_repeat."""
+        return self.decide_every or self.action_repeat
 
 
 class Actor(nn.Module):
@@ -123,7 +132,7 @@ def numpy_actor(actor: nn.Module):
 def deployed(agent: TD3):
     """The agent's actor as it runs on the robot, one observation at a time: in numpy, fed
     what it learned from (its last commands, or with memory its window), deciding every
-    action_repeat-th step. ModelError when its input fits neither."""
+    deployed_repeat-th step. ModelError when its input fits neither."""
     cfg, actor = agent.config, numpy_actor(agent.actor)
     if cfg.memory:
         act = MemoryAct(actor, cfg.memory, agent.actor.net.obs_dim)
@@ -133,7 +142,7 @@ def deployed(agent: TD3):
         except ValueError as err:
             raise ModelError(str(err)) from None
         act = HistoryAct(actor, length) if length else actor
-    return RepeatAct(act, cfg.action_repeat) if cfg.action_repeat > 1 else act
+    return RepeatAct(act, cfg.deployed_repeat) if cfg.deployed_repeat > 1 else act
 
 
 class Critic(nn.Module):

@@ -88,6 +88,12 @@ class RepeatAct:
         return elapsed < 0 or 2 * elapsed >= 2 * self.repeat - spacing
 
 
+def decides_every(act: Callable[[np.ndarray], np.ndarray], every: int):
+    """A deployed act deciding every `every`-th step instead of as its file says."""
+    inner = act.act if isinstance(act, RepeatAct) else act
+    return RepeatAct(inner, every) if every > 1 else inner
+
+
 def deployed_act(actor: Callable[[np.ndarray], np.ndarray], history: int, repeat: int):
     """An actor as it runs on the robot: fed its last `history` commands (HistoryAct) and
     deciding every `repeat`-th step (RepeatAct), as it was trained."""
