@@ -66,3 +66,30 @@ def test_a_folder_without_snapshots_is_an_error(select_robust, tmp_path, capsys)
     (tmp_path / "checkpoint.pt").touch()
     assert select_robust.main([str(tmp_path)]) == 2
     assert "no actor_N.pt or target_N.pt" in capsys.readouterr().err
+
+
+def test_the_next_tier_grades_its_levels_and_the_combined_row(select_robust):
+    def row(condition, mean, falls, middle=False, next_tier=False):
+        return {"condition": condition, "mean": mean, "fall_rate": falls, "middle": middle,
+                "next_tier": next_tier}  # fmt: skip
+
+    rows = [
+        row("nominal", 320.0, 0.0),
+        row("command delay", 200.0, 0.3, middle=True),  # 20 ms: not the tier's level
+        row("command delay", 260.0, 0.1, next_tier=True),
+        row("control rate", 280.0, 0.0, next_tier=True),
+        row("combined", 240.0, 0.2),
+    ]
+    tier = select_robust.summarize(Path("target_0050000.pt"), rows, next_tier=True)
+    assert (tier["middle_min"], tier["middle_fall_rate"], tier["middle_mean"]) == (
+        240.0,
+        0.1,
+        260.0,
+    )
+    middle = select_robust.summarize(Path("target_0050000.pt"), rows)
+    assert (middle["middle_min"], middle["middle_fall_rate"]) == (200.0, 0.3)
+    assert select_robust.TIER_FIELDS[3:6] == ("tier_mean", "tier_min", "tier_fall_rate")
+    steady = {"middle_min": 250.0, "middle_fall_rate": 0.0}
+    fast = {"middle_min": 280.0, "middle_fall_rate": 0.02}
+    assert select_robust.choose([steady, fast], next_tier=True) is fast
+    assert select_robust.choose([steady, fast]) is steady

@@ -83,7 +83,12 @@ def run_row(
     act = load_act(policy, model, seed)
     conditions = Conditions.parse(row.values)
     summary = evaluate(act, episodes, seed, hardcore, conditions=conditions).summary()
-    row_fields = {"condition": row.condition, "level": row.level, "middle": row.middle}
+    row_fields = {
+        "condition": row.condition,
+        "level": row.level,
+        "middle": row.middle,
+        "next_tier": row.next_tier,
+    }
     return {**row_fields, **summary, "node": fanout.this_node()}
 
 
