@@ -38,9 +38,13 @@ def file_parameters(name: str, node: str) -> dict:
     return yaml.safe_load((CONFIG / name).read_text())[node]["ros__parameters"]
 
 
-def assert_parameters(node, expected: dict) -> None:
+def assert_parameters(node, expected: dict, prefix: str = "") -> None:
+    """Each of the file's values, nested ones by their dotted names (perturb.noise.lidar)."""
     for key, value in expected.items():
-        assert node.get_parameter(key).value == value, key
+        if isinstance(value, dict):
+            assert_parameters(node, value, f"{prefix}{key}.")
+        else:
+            assert node.get_parameter(prefix + key).value == value, prefix + key
 
 
 @pytest.mark.parametrize("params_context", ["walk.yaml"], indirect=True)
@@ -154,6 +158,7 @@ def test_each_ga_stage_file_starts_the_trainer_as_its_recorded_run(
     [
         ("train_hardcore_fast.yaml", "train_hardcore_fast.yaml", "td3_hardcore_fast_run"),
         ("train_lstm.yaml", "train_lstm.yaml", "lstm_run"),
+        ("train_late_td3.yaml", "train_late_td3.yaml", "td3_late_run"),
     ],
     indirect=["params_context"],
 )
@@ -176,3 +181,5 @@ def test_the_lever_recipe_files_start_the_trainer_as_the_shipped_models_run(
         assert (trainer.memory, trainer.lstm_units) == (td3["memory"], td3["lstm_units"])
     else:
         assert td3["memory"] == 0
+    spans = {name: str(span) for name, span in trainer.conditions.spans.items()}
+    assert (spans, trainer.curriculum_steps) == (train["conditions"], train["curriculum_steps"])

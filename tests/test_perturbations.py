@@ -9,6 +9,7 @@ from walker_ros import cli, contract
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
 from walker_ros.evaluation.robustness import SUITE
+from walker_ros.robot.action_repeat import RepeatAct
 from walker_ros.robot.command_history import CommandHistory, HistoryAct, HistoryObservation
 from walker_ros.robot.perturbations import (
     CONDITIONS,
@@ -372,6 +373,21 @@ def test_the_shipped_robust_model_reads_its_commands_and_agrees_through_ros(monk
     assert local.outcomes == ["finished"]  # it walks where the nominal model falls
     nominal = evaluate(load_act("td3", "nominal"), 1, seed=21, conditions=conditions)
     assert nominal.outcomes == ["fell"]
+
+
+def test_the_shipped_late_model_walks_a_late_slow_robot_as_in_process_through_ros(monkeypatch):
+    """60 ms late at 12.5 Hz: it decides every second step (RepeatAct), so at every command
+    the sim latches, and it reads its last command (HistoryAct)."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
+    act = load_act("td3", "late")
+    assert isinstance(act, RepeatAct) and act.repeat == 2 and act.act.history.length == 1
+    conditions = Conditions.parse({"command_delay": 3, "control_period": 4})
+    local = evaluate(load_act("td3", "late"), 1, seed=21, conditions=conditions)
+    through_ros = evaluate_through_ros(load_act("td3", "late"), 1, seed=21, conditions=conditions)
+    assert through_ros.returns == local.returns and through_ros.steps == local.steps
+    assert local.outcomes == ["finished"]
+    robust = evaluate(load_act("td3", "robust"), 1, seed=21, conditions=conditions)
+    assert robust.outcomes == ["fell"]
 
 
 def test_a_policy_node_takes_the_robust_model_by_name(ros):

@@ -8,7 +8,12 @@ MODELS_DIR = Path(__file__).resolve().parent
 # Per policy, the shipped models by name, the default first: TD3's robust model is better on
 # every row of the robustness suite, nominal included (docs/models.md).
 SHIPPED = {
-    "td3": {"robust": "td3_robust.pt", "nominal": "td3.pt", "hardcore": "td3_hardcore.pt"},
+    "td3": {
+        "robust": "td3_robust.pt",
+        "nominal": "td3.pt",
+        "hardcore": "td3_hardcore.pt",
+        "late": "td3_late.pt",
+    },
     "lstm": {"nominal": "lstm.pt"},
     "qlearning": {"nominal": "qlearning.npz"},
     "mc": {"nominal": "monte_carlo.npz"},
