@@ -157,7 +157,7 @@ def test_an_unknown_policy_or_model_name_says_which_exist(tmp_path):
 
     with pytest.raises(ValueError, match="unknown policy 'ppo': choose from td3, lstm, qlearning"):
         load_act("ppo")
-    with pytest.raises(ModelError, match=r"shipped td3 models: robust, nominal, hardcore\)"):
+    with pytest.raises(ModelError, match=r"shipped td3 models: robust, nominal, hardcore, late\)"):
         load_act("td3", "robustt")
     with pytest.raises(ModelError, match=r"shipped qlearning models: nominal\)"):
         load_act("qlearning", str(tmp_path / "none.npz"))

@@ -7,8 +7,8 @@ Usage: python tools/select_hardcore.py RUN/snapshots [--episodes 30] [--seed 200
        [--from-step 0] [--steps N ...] [--only target] [--decide-every K] [--jobs 2]
        [--address HOST:PORT] > selection.csv
 
-`--decide-every K` scores each snapshot deciding every K-th step rather than as it learned
-(tools/decide_every.py then writes the choice into the shipped file).
+`--decide-every K` scores each snapshot deciding every K-th step rather than as its file says
+(a snapshot: as it learned); tools/decide_every.py then writes the choice into the shipped file.
 
 Snapshots are independent pieces: they run as Ray tasks (walker_ros.evaluation.fanout).
 """
@@ -31,7 +31,7 @@ FIELDS = ("step", "actor", "mean", "std", "fall_rate", "finish_rate", "decide_ev
 
 def score(path: Path, episodes: int, seed: int, every: int = 0) -> dict:
     """One snapshot's CSV fields on the hardcore terrain (deciding every `every`-th step;
-    0: as it learned)."""
+    0: as its file says)."""
     match = SNAPSHOT.fullmatch(path.name)
     act = load_act("td3", str(path))
     if every:
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--only", choices=("actor", "target"), help="score only the actors or their averages"
     )
-    parser.add_argument("--decide-every", type=int, default=0, help="0: as each learned")
+    parser.add_argument("--decide-every", type=int, default=0, help="0: as each file says")
     fanout.add_arguments(parser, "snapshots")
     args = parser.parse_args(argv)
     paths = sorted(p for p in args.snapshots.glob("*.pt") if SNAPSHOT.fullmatch(p.name))
