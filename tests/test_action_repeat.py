@@ -95,8 +95,8 @@ def test_the_deployed_act_decides_every_kth_observation_and_restarts_each_episod
     assert act(np.full(24, 9.0))[0] == 9 and Inner.resets == 1
 
 
-def decisions(repeat: int, period: int, calls: int = 7) -> list[int]:
-    """The physics steps a RepeatAct decides at when it sees every `period`-th one."""
+def decisions(repeat: int, steps) -> list[int]:
+    """The physics steps a RepeatAct decides at when it sees the observations of `steps`."""
     decided = []
 
     def inner(obs):
@@ -104,7 +104,7 @@ def decisions(repeat: int, period: int, calls: int = 7) -> list[int]:
         return np.zeros(4, dtype=np.float32)
 
     act = RepeatAct(inner, repeat)
-    for step in range(0, calls * period, period):
+    for step in steps:
         act.at(step)
         act(np.full(24, float(step)))
     return decided
@@ -123,16 +123,11 @@ def decisions(repeat: int, period: int, calls: int = 7) -> list[int]:
 def test_the_deployed_act_decides_every_k_physics_steps_at_any_control_rate(
     repeat, period, expected
 ):
-    assert decisions(repeat, period) == expected
+    assert decisions(repeat, range(0, 7 * period, period)) == expected
 
 
 def test_the_deployed_act_decides_when_its_clock_goes_back():
-    decided = []
-    act = RepeatAct(lambda obs: decided.append(obs[0]) or np.zeros(4, np.float32), 3)
-    for step in (100, 101, 5, 6):  # a sim restarted at step 5
-        act.at(step)
-        act(np.full(24, float(step)))
-    assert decided == [100, 5]
+    assert decisions(3, [100, 101, 5, 6]) == [100, 5]  # a sim restarted at step 5
 
 
 @pytest.fixture(scope="module")
