@@ -9,6 +9,7 @@ Usage: python tools/decide_every.py MODEL [K]
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
@@ -29,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
             state = load_tensors(args.model)
             state["config"] = json.dumps(json.loads(state["config"]) | {"decide_every": args.every})
             save_tensors(state, args.model)
-            config = TD3.load_policy(args.model).config
+            config = dataclasses.replace(config, decide_every=args.every)
     except ModelError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
