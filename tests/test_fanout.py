@@ -5,7 +5,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
+import subprocess
+import sys
+import textwrap
 
 import pytest
 from scripts import load_script
@@ -105,6 +109,32 @@ def test_a_local_ray_stays_on_loopback_though_ray_was_imported_first(monkeypatch
         assert fan.map(fanout.this_node, [()]) == ["127.0.0.1"]
     assert ray_constants.ENABLE_RAY_CLUSTER is True  # the process as it was
     assert "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER" not in os.environ
+
+
+STOP_AFTER_RAY = textwrap.dedent(
+    """
+    import signal
+    from walker_ros.evaluation import fanout
+
+    caught = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: caught.append(signum))
+    with fanout.Fanout(2) as fan:
+        fan.map(fanout.this_node, [()])
+    signal.raise_signal(signal.SIGTERM)
+    print("caught", caught)
+    """
+)
+
+
+@pytest.mark.slow
+def test_a_sigterm_after_the_local_ray_shut_down_reaches_the_process_handler():
+    """As a stop's second signal does when it lands in or after ray.shutdown()."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    run = subprocess.run(
+        [sys.executable, "-c", STOP_AFTER_RAY], capture_output=True, text=True, timeout=300, env=env
+    )
+    assert run.returncode == 0, f"exit {run.returncode}\n{run.stdout}{run.stderr}"
+    assert f"caught [{int(signal.SIGTERM)}]" in run.stdout, run.stdout + run.stderr
 
 
 @pytest.mark.slow

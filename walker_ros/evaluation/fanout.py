@@ -99,6 +99,7 @@ class Fanout:
         self._started = False
         self._set_env: list[str] = []
         self._cluster_flag: bool | None = None
+        self._signal_flag: bool | None = None
 
     def __enter__(self) -> Fanout:
         if self.uses_ray:
@@ -119,6 +120,11 @@ class Fanout:
 
             ray_constants.ENABLE_RAY_CLUSTER = self._cluster_flag
             self._cluster_flag = None
+        if self._signal_flag is not None:
+            from ray._private import ray_constants
+
+            ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = self._signal_flag
+            self._signal_flag = None
 
     def describe(self) -> str:
         """Where the pieces run: in process, or the Ray cluster's live nodes and their CPUs."""
@@ -150,6 +156,12 @@ class Fanout:
 
         if ray.is_initialized():  # a caller's own Ray (a notebook, a test): use it as it is
             return
+        from ray._private import ray_constants
+
+        # Ray's core takes SIGTERM among its crash signals and, at ray.shutdown(), leaves it at
+        # the default: a stop's second signal during or after the shutdown would kill the node.
+        self._signal_flag = ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER
+        ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = True
         if self.address:
             reach_head(self.address)
             options = {"address": self.address}
