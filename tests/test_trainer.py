@@ -222,18 +222,27 @@ def test_bad_parameters_are_startup_errors(ros):
         ros.add(TrainerNode, parameter_overrides=params(source="cloud"))
     with pytest.raises(StartupError, match="set init_policy too"):
         ros.add(TrainerNode, parameter_overrides=params(anchor=0.4))
-    with pytest.raises(StartupError, match="action_repeat and reward_scale are td3's"):
+    with pytest.raises(
+        StartupError, match="action_repeat, reward_scale and unfallen_replay are td3's"
+    ):
         ros.add(TrainerNode, parameter_overrides=params(algorithm="dqn", action_repeat=3))
     with pytest.raises(StartupError, match="action_repeat"):
         ros.add(TrainerNode, parameter_overrides=params(action_repeat=0))
+    with pytest.raises(StartupError, match="unfallen_replay"):
+        ros.add(TrainerNode, parameter_overrides=params(algorithm="mc", unfallen_replay=0.2))
+    with pytest.raises(StartupError, match="unfallen_replay"):
+        ros.add(TrainerNode, parameter_overrides=params(unfallen_replay=1.5))
 
 
 def test_the_trained_model_keeps_the_action_repeat_it_learned_with(ros, tmp_path):
     out = tmp_path / "run"
-    overrides = tiny_td3(out, total_steps=150, action_repeat=2, reward_scale=5.0)
+    overrides = tiny_td3(
+        out, total_steps=150, action_repeat=2, reward_scale=5.0, unfallen_replay=0.2
+    )
     model = ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
     assert TD3.load_policy(model).config.action_repeat == 2
-    assert json.loads((out / "config.json").read_text())["train"]["reward_scale"] == 5.0
+    train = json.loads((out / "config.json").read_text())["train"]
+    assert (train["reward_scale"], train["unfallen_replay"]) == (5.0, 0.2)
 
 
 def test_the_recipe_gives_the_defaults_and_parameters_override_them(ros):

@@ -71,6 +71,8 @@ class Chunk:
     terminated: np.ndarray
     outcomes: list[str]
     """'fell', 'finished', 'time_limit' for a transition that ended its episode, else ''."""
+    env_ids: np.ndarray
+    """The index of the env each transition came from."""
     episodes: list[dict] = field(default_factory=list)
     """One {'episode', 'step', 'return', 'length', 'outcome'} per episode ended here."""
 
@@ -145,7 +147,9 @@ class Collector:
                 self.lengths[i] += 1
                 done = terminated or truncated
                 outcome = step_outcome(terminated, float(reward), info) if done else ""
-                rows.append((self.obs[i], actions[i], float(reward), next_obs, terminated, outcome))
+                rows.append(
+                    (self.obs[i], actions[i], float(reward), next_obs, terminated, outcome, i)
+                )
                 self.obs[i] = next_obs
                 if done:
                     episodes.append(
@@ -160,7 +164,7 @@ class Collector:
                     self.episode += 1
                     self.obs[i], _ = self.envs[i].reset()
                     self.returns[i], self.lengths[i] = 0.0, 0
-        obs, actions, rewards, next_obs, terminated, outcomes = zip(*rows)
+        obs, actions, rewards, next_obs, terminated, outcomes, env_ids = zip(*rows)
         return Chunk(
             np.asarray(obs, dtype=np.float32),
             np.asarray(actions, dtype=np.float32),
@@ -168,6 +172,7 @@ class Collector:
             np.asarray(next_obs, dtype=np.float32),
             np.asarray(terminated, dtype=bool),
             list(outcomes),
+            np.asarray(env_ids, dtype=np.int64),
             episodes,
         )
 

@@ -83,6 +83,11 @@ class TrainConfig:
     reward_scale: float = 1.0
     """Training rewards (the fall's included, after fall_reward) are multiplied by this;
     evaluations score the env's own reward."""
+    unfallen_replay: float = 1.0
+    """The share of the episodes that did not fall (finished, or cut by the time limit) whose
+    transitions go into the replay buffer; those of every fall do. Below 1 each episode waits
+    for its end (a stop drops the ones under way). TD3-FORK's hardcore runs keep 1 in 5: the
+    buffer holds more of what the walker still fails."""
     hardcore: bool = False
     """Evaluate on BipedalWalkerHardcore-v3 (the training env is the caller's)."""
     torch_threads: int = 1
@@ -175,6 +180,29 @@ class _Evaluator:
     def close(self) -> None:
         if self.worker is not None:
             self.worker.close()  # an evaluation in progress is not worth waiting for
+
+
+class FallsFirst:
+    """Each env's transitions held to its episode's end, then kept whole if it fell, else
+    with probability `share` (TrainConfig.unfallen_replay)."""
+
+    def __init__(self, share: float, seed: int, episode: int):
+        self.share = share
+        self.rng = np.random.default_rng([seed, episode, 1])
+        self.held: dict[int, list[tuple]] = {}  # env: its episode's transitions so far
+
+    def kept(self, columns: tuple[np.ndarray, ...], env_ids, outcomes) -> list[tuple]:
+        """The columns (obs, actions, rewards, next_obs, terminated) of the episodes kept
+        among those the chunk ended, each episode's transitions in order."""
+        kept = []
+        for row, (env, outcome) in enumerate(zip(env_ids, outcomes)):
+            self.held.setdefault(int(env), []).append(tuple(c[row] for c in columns))
+            if not outcome:
+                continue
+            episode = self.held.pop(int(env))
+            if outcome == "fell" or self.rng.random() < self.share:
+                kept.append(tuple(np.stack(c) for c in zip(*episode)))
+        return kept
 
 
 def _evaluate(act, episodes: int, seed: int, hardcore: bool, spans: dict) -> dict:
@@ -279,6 +307,9 @@ class _TD3Run:
             self.collector = InlineCollector(envs, exploration, cfg.seed, self.step, self.episode)
             self.chunk_steps = len(envs)
         self.evaluator = _Evaluator(self.in_worker and cfg.eval_interval > 0)
+        self.falls_first = None
+        if cfg.unfallen_replay < 1.0:
+            self.falls_first = FallsFirst(cfg.unfallen_replay, cfg.seed, self.episode)
         # Evaluations run the conditions as a curriculum ends: a terrain_difficulty at nominal.
         self.spans = {n: v for n, v in cfg.conditions.items() if n not in EASING_CONDITIONS}
         self.solved = (self.out / "solved.json").exists()
@@ -356,7 +387,10 @@ class _TD3Run:
                     self._on_evaluated(job, summary)
 
     def _update_to(self, step: int) -> None:
-        """One update per transition in the buffer past learning_starts."""
+        """One update per transition collected past learning_starts (once the buffer holds any:
+        unfallen_replay holds each episode to its end)."""
+        if self.agent.buffer.size == 0:
+            return
         for _ in range(max(0, step - self.agent.config.learning_starts) - self.updates_done):
             for name, value in self._update().items():
                 self.losses[name].append(value)
@@ -390,9 +424,12 @@ class _TD3Run:
             fell = np.asarray(chunk.outcomes) == "fell"
             rewards[fell] += self.cfg.fall_reward - FALL_REWARD  # only the fall's part changes
         rewards *= self.cfg.reward_scale
-        self.agent.buffer.add_many(
-            chunk.obs, chunk.actions, rewards, chunk.next_obs, chunk.terminated
-        )
+        columns = (chunk.obs, chunk.actions, rewards, chunk.next_obs, chunk.terminated)
+        if self.falls_first is None:
+            self.agent.buffer.add_many(*columns)
+        else:
+            for episode in self.falls_first.kept(columns, chunk.env_ids, chunk.outcomes):
+                self.agent.buffer.add_many(*episode)
         self.step += len(chunk)
 
     def _log_episodes(self, episodes: list[dict]) -> None:

@@ -141,10 +141,20 @@ class TrainerNode(Node):
             "the env's own",
             minimum=0.0,
         )
+        self.unfallen_replay = declare_(
+            "unfallen_replay",
+            1.0,
+            "td3: the share of episodes that did not fall whose transitions enter the replay "
+            "buffer (every fall's do; TD3-FORK's hardcore runs: 0.2)",
+            minimum=0.0,
+            maximum=1.0,
+        )
         if self.algorithm not in TD3_LEARNERS and (
-            self.action_repeat != 1 or self.reward_scale != 1.0
+            self.action_repeat != 1 or self.reward_scale != 1.0 or self.unfallen_replay != 1.0
         ):
-            raise StartupError("action_repeat and reward_scale are td3's and lstm's")
+            raise StartupError(
+                "action_repeat, reward_scale and unfallen_replay are td3's and lstm's"
+            )
         self.memory = declare_(
             "lstm.memory",
             6,
@@ -432,6 +442,7 @@ class TrainerNode(Node):
             eval_episodes=self.eval_episodes,
             fall_reward=None if self.fall_reward == FALL_REWARD else self.fall_reward,
             reward_scale=self.reward_scale,
+            unfallen_replay=self.unfallen_replay,
             hardcore=self.hardcore,
             dataset=self.dataset or None,
             offline_updates=self.offline_updates,
