@@ -15,7 +15,7 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.collection import EnvSpec
 from walker_ros.learning.hardware import choose_precision
-from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors
+from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, training_record
 from walker_ros.learning.training import TrainConfig, train_td3
 
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
@@ -54,6 +54,22 @@ def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
         assert buffer.terminated[i, 0].item() == float(terminated)
         if terminated or truncated:
             obs, _ = env.reset()
+
+
+def test_a_resumed_run_counts_its_wall_time_on_from_the_earlier_process(tmp_path):
+    ended = []
+    train(tmp_path, 1_000, should_stop=lambda: len(ended) >= 2, on_episode=ended.append)
+    log = tmp_path / "episodes.csv"
+    rows = list(csv.DictReader(log.open()))
+    rows[-1]["wall_s"] = "3600.0"  # as if the first process had trained for an hour
+    with log.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    train(tmp_path, 1_000, snapshot_interval=1_000)
+    resumed = list(csv.DictReader(log.open()))[len(rows) :]
+    assert resumed and all(float(r["wall_s"]) >= 3600.0 for r in resumed)
+    assert training_record(tmp_path / "snapshots/actor_0001000.pt")["wall_s"] >= 3600.0
 
 
 @pytest.mark.slow

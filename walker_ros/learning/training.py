@@ -293,6 +293,9 @@ class _TD3Run:
         self.evals_log = CsvLog(self.out / "evals.csv", EVAL_FIELDS)
         evals = read_csv(self.out / "evals.csv")
         self.best_mean = max((float(r["mean"]) for r in evals), default=-np.inf)
+        # wall_s counts on from the run's earlier processes: the whole run's training time.
+        earlier = read_csv(self.out / "episodes.csv")
+        self.wall_before = float(earlier[-1]["wall_s"]) if earlier else 0.0
         self.start_time, self.start_step = time.perf_counter(), self.step
         exploration = Exploration(
             self.agent.act_dim,
@@ -432,11 +435,15 @@ class _TD3Run:
                 self.agent.buffer.add_many(*episode)
         self.step += len(chunk)
 
+    def _wall_s(self) -> float:
+        """Seconds of training, this run's earlier processes included."""
+        return round(self.wall_before + time.perf_counter() - self.start_time, 1)
+
     def _log_episodes(self, episodes: list[dict]) -> None:
-        wall = time.perf_counter() - self.start_time
+        wall = time.perf_counter() - self.start_time  # this process's, for its speed
         for row in episodes:
             row |= {
-                "wall_s": round(wall, 1),
+                "wall_s": round(self.wall_before + wall, 1),
                 "steps_per_s": round((self.step - self.start_step) / max(wall, 1e-9), 1),
                 **{k: _mean(v) for k, v in self.losses.items()},
             }
@@ -457,7 +464,7 @@ class _TD3Run:
                 "kind": "eval",
                 "step": step,
                 "episode": self.episode,
-                "wall_s": round(time.perf_counter() - self.start_time, 1),
+                "wall_s": self._wall_s(),
                 "policy": self.agent.policy_state(),
                 "act": act,
             }
@@ -473,7 +480,7 @@ class _TD3Run:
             record = {
                 "env_steps": step * self.agent.config.action_repeat,
                 "decisions": step,
-                "wall_s": round(time.perf_counter() - self.start_time, 1),
+                "wall_s": self._wall_s(),
             }
             for name, target in (("actor", False), ("target", True)):
                 state = self.agent.policy_state(target) | {"record": record}
@@ -494,7 +501,7 @@ class _TD3Run:
                 save_tensors(job["policy"], self.out / "solved.pt")
                 record = {k: job[k] for k in ("step", "episode", "wall_s")}
                 record |= {k: v for k, v in summary.items() if k != "returns"}
-                record["checked_wall_s"] = round(time.perf_counter() - self.start_time, 1)
+                record["checked_wall_s"] = self._wall_s()
                 (self.out / "solved.json").write_text(json.dumps(record, indent=2))
             return
         row = {k: job[k] for k in ("step", "episode", "wall_s")}
