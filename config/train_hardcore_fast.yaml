@@ -4,7 +4,8 @@
 # rewards x5 and no fall penalty (Tianshou's SAC recipe), and a replay buffer of 1M
 # decisions. total_steps counts decisions: 3.4M of them are about 10M env steps. It
 # checkpoints every 50k decisions, so it trains across several runs: the same command resumes.
-# The shipped td3_hardcore.pt is its Polyak target at 1.7M decisions (88 min on 2 cores).
+# The shipped td3_hardcore.pt is its Polyak target at 2.9M decisions (147 min on 2 cores),
+# deployed deciding every 2nd step (tools/decide_every.py).
 #   walker-ros trainer --ros-args --params-file config/train_hardcore_fast.yaml
 trainer:
   ros__parameters:

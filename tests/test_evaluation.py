@@ -84,8 +84,8 @@ def test_bad_model_file_is_one_line_and_exit_2(tmp_path, capsys, content, policy
 def test_the_hardcore_model_crosses_the_hardcore_sim_through_ros_as_in_process(own_domain):
     """Stumps, pits and stairs in lockstep: the sim node with hardcore:=true and the policy
     node give the in-process returns exactly, and the same obstacle for each fall."""
-    local = evaluate(load_act("td3", "hardcore"), 3, seed=2, hardcore=True)
-    through_ros = evaluate_through_ros(load_act("td3", "hardcore"), 3, seed=2, hardcore=True)
+    local = evaluate(load_act("td3", "hardcore"), 3, seed=11, hardcore=True)
+    through_ros = evaluate_through_ros(load_act("td3", "hardcore"), 3, seed=11, hardcore=True)
     assert through_ros.returns == local.returns
     assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
     assert through_ros.fell_at == local.fell_at and "fell" in local.outcomes
