@@ -56,6 +56,7 @@ def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
             obs, _ = env.reset()
 
 
+@pytest.mark.slow
 def test_a_resumed_run_counts_its_wall_time_on_from_the_earlier_process(tmp_path):
     ended = []
     train(tmp_path, 1_000, should_stop=lambda: len(ended) >= 2, on_episode=ended.append)

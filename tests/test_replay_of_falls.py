@@ -6,6 +6,7 @@ from __future__ import annotations
 from functools import partial
 
 import numpy as np
+import pytest
 
 from walker_ros.learning.logs import read_csv
 from walker_ros.learning.td3 import TD3Config
@@ -39,6 +40,7 @@ def test_every_episode_is_kept_at_share_1_and_about_that_share_below():
     assert 150 <= len(kept) <= 250  # binomial(1000, 0.2): 200 +- 13
 
 
+@pytest.mark.slow
 def test_a_run_that_keeps_no_unfallen_episode_learns_from_its_falls_alone(tmp_path):
     cfg = TrainConfig(total_steps=600, out_dir=str(tmp_path), eval_interval=0, unfallen_replay=0.0)
     tiny = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=100)
