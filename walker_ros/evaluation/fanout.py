@@ -98,8 +98,7 @@ class Fanout:
         self.uses_ray = always_ray or self.address is not None or jobs > 1
         self._started = False
         self._set_env: list[str] = []
-        self._cluster_flag: bool | None = None
-        self._signal_flag: bool | None = None
+        self._saved_constants: dict[str, Any] = {}  # ray_constants this Fanout changed
 
     def __enter__(self) -> Fanout:
         if self.uses_ray:
@@ -115,16 +114,12 @@ class Fanout:
         for name in self._set_env:  # the process as it was
             os.environ.pop(name, None)
         self._set_env.clear()
-        if self._cluster_flag is not None:
+        if self._saved_constants:
             from ray._private import ray_constants
 
-            ray_constants.ENABLE_RAY_CLUSTER = self._cluster_flag
-            self._cluster_flag = None
-        if self._signal_flag is not None:
-            from ray._private import ray_constants
-
-            ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = self._signal_flag
-            self._signal_flag = None
+            for name, value in self._saved_constants.items():
+                setattr(ray_constants, name, value)
+            self._saved_constants.clear()
 
     def describe(self) -> str:
         """Where the pieces run: in process, or the Ray cluster's live nodes and their CPUs."""
@@ -139,6 +134,13 @@ class Fanout:
         where = f"the Ray cluster at {self.address}" if self.address else "a local Ray"
         return f"on {where}: {len(nodes)} node{'s' * (len(nodes) != 1)}, {listed}"
 
+    def _set_constant(self, name: str, value: Any) -> None:
+        """Set one of Ray's import-time constants until this Fanout exits."""
+        from ray._private import ray_constants
+
+        self._saved_constants.setdefault(name, getattr(ray_constants, name))
+        setattr(ray_constants, name, value)
+
     def _start_ray(self) -> None:
         import logging
 
@@ -148,20 +150,14 @@ class Fanout:
         import ray
 
         if self.address is None and os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] == "0":
-            from ray._private import ray_constants
-
             # Ray read the variable when it was first imported, perhaps before this.
-            self._cluster_flag = ray_constants.ENABLE_RAY_CLUSTER
-            ray_constants.ENABLE_RAY_CLUSTER = False
+            self._set_constant("ENABLE_RAY_CLUSTER", False)
 
         if ray.is_initialized():  # a caller's own Ray (a notebook, a test): use it as it is
             return
-        from ray._private import ray_constants
-
         # Ray's core takes SIGTERM among its crash signals and, at ray.shutdown(), leaves it at
         # the default: a stop's second signal during or after the shutdown would kill the node.
-        self._signal_flag = ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER
-        ray_constants.RAY_DISABLE_FAILURE_SIGNAL_HANDLER = True
+        self._set_constant("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", True)
         if self.address:
             reach_head(self.address)
             options = {"address": self.address}

@@ -221,6 +221,13 @@ def _mean(losses: list[torch.Tensor]) -> float:
     return torch.stack(losses).mean().item() if losses else float("nan")
 
 
+def _wall_before(log: Path) -> float:
+    """The wall_s of a run's log at its last row (0 for a new run): wall time counts on from
+    the run's earlier processes, the whole run's training time."""
+    rows = read_csv(log)
+    return float(rows[-1]["wall_s"]) if rows else 0.0
+
+
 def _crossed(before: int, after: int, interval: int) -> bool:
     """Whether (before, after] holds a multiple of interval (0: never)."""
     return bool(interval) and before // interval != after // interval
@@ -293,9 +300,7 @@ class _TD3Run:
         self.evals_log = CsvLog(self.out / "evals.csv", EVAL_FIELDS)
         evals = read_csv(self.out / "evals.csv")
         self.best_mean = max((float(r["mean"]) for r in evals), default=-np.inf)
-        # wall_s counts on from the run's earlier processes: the whole run's training time.
-        earlier = read_csv(self.out / "episodes.csv")
-        self.wall_before = float(earlier[-1]["wall_s"]) if earlier else 0.0
+        self.wall_before = _wall_before(self.out / "episodes.csv")
         self.start_time, self.start_step = time.perf_counter(), self.step
         exploration = Exploration(
             self.agent.act_dim,
@@ -676,9 +681,7 @@ def train_evolution(
     generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS)
     evals_log = CsvLog(out / "evals.csv", GENERATION_EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
-    # wall_s counts on from the run's earlier processes: the whole run's training time.
-    earlier = read_csv(out / "generations.csv")
-    wall_before = float(earlier[-1]["wall_s"]) if earlier else 0.0
+    wall_before = _wall_before(out / "generations.csv")
     spec = EnvSpec(config.hardcore, dict(config.conditions))
     # Evaluations run the conditions as they end: a terrain_difficulty at nominal.
     spans = {n: v for n, v in config.conditions.items() if n not in EASING_CONDITIONS}
@@ -814,8 +817,7 @@ def train_dqn(
         step, episode = int(state["step"]), int(state["episode"])
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
     (out / "config.json").write_text(json.dumps({"dqn": dataclasses.asdict(config)}, indent=2))
-    earlier = read_csv(out / "episodes.csv")  # wall_s counts on across the run's processes
-    wall_before = float(earlier[-1]["wall_s"]) if earlier else 0.0
+    wall_before = _wall_before(out / "episodes.csv")
     episodes_log = CsvLog(out / "episodes.csv", DQN_EPISODE_FIELDS)
     evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
