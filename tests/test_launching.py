@@ -86,9 +86,19 @@ def test_a_node_started_by_hand_outlives_its_parent(tmp_path):
     assert (tmp_path / "bag" / "metadata.yaml").is_file()
 
 
+RUNNING, SHUTTING_DOWN = SimpleNamespace(is_shutdown=False), SimpleNamespace(is_shutdown=True)
+
+
 def test_a_failed_node_is_a_launch_error_naming_it_and_its_exit_code():
     on_exit = ending("recorder")
     with pytest.raises(NodeFailed, match=r"recorder failed \(exit code 2\)"):
-        on_exit(SimpleNamespace(returncode=2), None)
+        on_exit(SimpleNamespace(returncode=2), RUNNING)
     with pytest.raises(NodeFailed, match=r"exit code -9"):
-        on_exit(SimpleNamespace(returncode=-9), None)
+        on_exit(SimpleNamespace(returncode=-9), RUNNING)
+
+
+@pytest.mark.parametrize("code", [0, 255, -2, -15])
+def test_a_node_that_ends_while_the_launch_shuts_down_is_no_failure(code):
+    """Ctrl-C or another node's end: 255 is what launch reports for a child that asyncio's
+    watcher lost although it exited cleanly; a signal's code is the stop that was asked."""
+    assert ending("sim")(SimpleNamespace(returncode=code), SHUTTING_DOWN) is None

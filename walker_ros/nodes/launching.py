@@ -18,9 +18,15 @@ class NodeFailed(RuntimeError):
 
 def ending(name: str):
     """A node's `on_exit`: the launch shuts down, as ROS's own launch files do. A node that
-    failed (exit code not 0) makes it a launch error, so `ros2 launch` exits 1 too."""
+    failed (exit code not 0) makes it a launch error, so `ros2 launch` exits 1 too.
+
+    Once the launch is shutting down (Ctrl-C, another node's end) an exit is no failure: the
+    node was asked to stop, and its code may not even be its own (launch reports 255 for a
+    child that asyncio's watcher lost, although it exited cleanly)."""
 
     def on_exit(event, context):
+        if context.is_shutdown:
+            return None
         if event.returncode != 0:
             raise NodeFailed(f"{name} failed (exit code {event.returncode}): ending the launch")
         from launch.actions import LogInfo, Shutdown
