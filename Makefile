@@ -30,7 +30,8 @@ $(TF2_MSGS): $(TF2_MSGS_SRC) requirements.txt requirements-dev.txt
 demo: $(STAMP)
 	$(BIN)/walker-ros demo
 
-# Both on every core (pytest-xdist); each worker has ROS domains of its own (walker_ros.testing).
+# Both on every core (pytest-xdist); each test leases a ROS domain no other process holds
+# (walker_ros.testing).
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -n auto
 

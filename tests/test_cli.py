@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from walker_ros import cli
+from walker_ros.testing import next_domain_id
 
 WALKER_ROS = Path(sys.executable).with_name("walker-ros")
 
@@ -25,7 +26,7 @@ def test_ros_arguments_pass_through_and_bad_parameters_end_in_one_line():
         capture_output=True,
         text=True,
         timeout=60,
-        env={**os.environ, "ROS_DOMAIN_ID": "96"},
+        env={**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())},
     )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("error: parameter mode must be")

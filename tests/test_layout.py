@@ -56,7 +56,7 @@ def ros_env(install: Path) -> dict:
     env = dict(os.environ)
     env["AMENT_PREFIX_PATH"] = str(install / "walker_ros")
     env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
-    env["ROS_DOMAIN_ID"] = "97"
+    env["ROS_DOMAIN_ID"] = str(next_domain_id())
     return env
 
 

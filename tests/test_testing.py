@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+from collections import deque
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -125,16 +126,42 @@ def test_the_example_executable_walks_the_sim(example_install, ros):
     assert "Traceback" not in process.output()
 
 
-def test_each_xdist_worker_gets_ros_domains_of_its_own(monkeypatch):
+HOLD_DOMAINS = """
+import sys
+from pathlib import Path
+from walker_ros import testing
+testing._LEASE_DIR = Path(sys.argv[1])
+print(*[testing.next_domain_id() for _ in range(testing.LEASES_HELD + 1)], flush=True)
+sys.stdin.read()
+"""
+
+
+def test_no_two_processes_hold_one_ros_domain(monkeypatch, tmp_path):
+    """Another pytest run or xdist worker beside this one never gets a domain this one holds,
+    nor this one the other's; this process's last leases stay its own. (Leases of a folder of
+    this test's own: the real ones are the other tests'.)"""
     from walker_ros import testing
 
-    monkeypatch.delenv("PYTEST_XDIST_WORKER", raising=False)
-    assert testing._domain_ids() == range(10, 96)
-    for workers in (2, 3, 16):
-        monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", str(workers))
-        shares = []
-        for index in range(workers):
-            monkeypatch.setenv("PYTEST_XDIST_WORKER", f"gw{index}")
-            shares.append(set(testing._domain_ids()))
-        assert all(shares) and set.union(*shares) <= set(range(10, 96))
-        assert sum(map(len, shares)) == len(set.union(*shares))  # none shared
+    monkeypatch.setattr(testing, "_LEASE_DIR", tmp_path)
+    monkeypatch.setattr(testing, "_leases", deque())
+    other = subprocess.Popen(
+        [sys.executable, "-c", HOLD_DOMAINS, str(tmp_path)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+    )
+    try:
+        theirs = {int(d) for d in other.stdout.readline().split()}
+        assert len(theirs) == testing.LEASES_HELD + 1
+        mine = [testing.next_domain_id() for _ in range(2 * len(testing.DOMAINS))]
+        assert not theirs & set(mine) and len(set(mine)) == len(testing.DOMAINS) - len(theirs)
+        recent = mine[-testing.LEASES_HELD - 1 :]
+        assert len(set(recent)) == len(recent)
+        with monkeypatch.context() as patch:
+            held = min(theirs)
+            patch.setattr(testing, "DOMAINS", range(held, held + 1))
+            with pytest.raises(RuntimeError, match=f"every ROS domain {held}..{held} is held"):
+                testing.next_domain_id()
+    finally:
+        other.communicate(b"", timeout=30)
+    after = {testing.next_domain_id() for _ in range(len(testing.DOMAINS))}
+    assert theirs <= after  # their leases ended with their process

@@ -14,10 +14,14 @@ rclpy is imported when a fixture is first used, not when pytest starts.
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
+import tempfile
+from collections import deque
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import IO, TYPE_CHECKING
 
 import pytest
 
@@ -26,27 +30,42 @@ if TYPE_CHECKING:
     from walker_ros.testing.harness import RosHarness
 
 
-def _domain_ids() -> range:
-    """Domains 10..95 (96..99 are left to tests that need a fixed one); each pytest-xdist
-    worker (`pytest -n N`) gets a share of its own, so parallel workers never meet."""
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "")  # gw0, gw1, ...
-    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-    if not worker.startswith("gw") or workers < 2:
-        return range(10, 96)
-    share = 86 // workers
-    first = 10 + int(worker[2:]) % workers * share
-    return range(first, first + share)
+DOMAINS = range(10, 100)  # 0 (ROS's default) and the low ids are left to the user's own
+LEASES_HELD = 4  # a test's subprocesses may outlive it by a test or two
+_LEASE_DIR = Path(tempfile.gettempdir()) / "walker_ros_domains"
+_leases: deque[IO[bytes]] = deque()
+_next = itertools.count(os.getpid() * 7)  # a per-process start: leases are found at once
 
 
-# Moved along per test, from a per-process start, so runs beside each other rarely meet.
-_domain_range = _domain_ids()
-_domains = itertools.count(os.getpid() * 7)
+def _lease(domain_id: int) -> IO[bytes] | None:
+    """The domain's lock file, locked by this open file, or None where another one holds it
+    (another pytest run, an xdist worker, or this process's own recent leases). The kernel
+    drops the lock when the process ends, however it ends."""
+    _LEASE_DIR.mkdir(exist_ok=True)
+    # Held past this call, until the lease ends: no context manager.
+    lock = open(_LEASE_DIR / f"{domain_id}.lock", "wb")  # noqa: SIM115
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        return None
+    return lock
 
 
 def next_domain_id() -> int:
-    """A ROS domain id for one test (10..95, or this xdist worker's share, cycling from a
-    per-process start)."""
-    return _domain_range[next(_domains) % len(_domain_range)]
+    """A ROS domain id for one test (10..99) that no other process on this machine holds:
+    test runs beside each other, and their xdist workers, never share one. The domain stays
+    leased until this process has taken LEASES_HELD more, so the nodes a test started are
+    gone before another test gets it."""
+    for _ in range(len(DOMAINS)):
+        domain_id = DOMAINS[next(_next) % len(DOMAINS)]
+        lock = _lease(domain_id)
+        if lock is not None:
+            _leases.append(lock)
+            while len(_leases) > LEASES_HELD + 1:
+                _leases.popleft().close()
+            return domain_id
+    raise RuntimeError(f"every ROS domain {DOMAINS.start}..{DOMAINS.stop - 1} is held by tests")
 
 
 def pytest_configure(config: pytest.Config) -> None:
