@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+import struct
 from collections import Counter
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 
-from walker_ros import bags, cli, contract
+from walker_ros import bags, cdr, cli, contract
 from walker_ros.cli import bag as bag_cli
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
@@ -241,6 +242,35 @@ def test_info_names_the_missing_steps_of_an_incomplete_bag(tmp_path, capsys):
     (out / "metadata.yaml").unlink()
     assert bags.reindex(out).log_time == bags.SIM_TIME
     assert bags.step_coverage(out) == expected
+
+
+@pytest.mark.parametrize("stray_step", [10_000, 2])
+def test_an_observation_out_of_sequence_costs_its_own_transitions_only(
+    recording, tmp_path, stray_step
+):
+    """Step 2's six sensor messages again, before step 51's, stamped `stray_step` (another
+    sim's resend in the same domain, or a sim started again from step 2): the steps after
+    them still pair."""
+    out, _, _ = recording
+    copy = tmp_path / "stray"
+    sensors = {f"/{topic}" for _, _, topic in contract.SENSOR_TOPICS}
+    step_2, stray = [], struct.pack("<iI", *divmod(stray_step * bags.STEP_NS, 10**9))
+    inserted = False
+    with AnyReader([out]) as reader, bags.BagWriter(copy) as writer:
+        connections = {c.topic: writer.add_topic(c.topic, c.msgtype) for c in reader.connections}
+        for connection, t, raw in reader.messages():
+            if connection.topic in sensors:
+                stamp = cdr.stamp_ns(raw)
+                if stamp == 2 * bags.STEP_NS and len(step_2) < len(sensors):
+                    step_2.append((connection.topic, raw[:4] + stray + raw[12:]))
+                if stamp == 51 * bags.STEP_NS and not inserted:
+                    for topic, data in step_2:
+                        writer.write(connections[topic], t - 1, data)
+                    inserted = True
+            writer.write(connections[connection.topic], t, raw)
+    whole, strayed = bags.transitions(out), bags.transitions(copy)
+    assert len(strayed) == len(whole) - 1 and strayed.skipped == whole.skipped + 1
+    assert np.array_equal(strayed.stamp, whole.stamp[whole.stamp != 51 * bags.STEP_NS])
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])

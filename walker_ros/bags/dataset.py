@@ -174,8 +174,10 @@ def transitions(
         for position, (topic, _, msg) in enumerate(reader.messages(topics)):
             if topic in sensors:
                 t = contract.stamp_ns(msg.header.stamp)
-                if t <= last_done:
-                    continue  # a resend of an observation we have
+                if t == last_done:
+                    continue  # a resend of the observation we have: the sim's last
+                # Any other stamp starts a new observation, even one before the last: a sim
+                # started again, or another one's message, costs only the steps it cuts.
                 slots = pending.setdefault(t, {})
                 slots[sensors[topic]] = msg
                 if len(slots) == len(fields):
