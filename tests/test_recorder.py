@@ -11,6 +11,7 @@ import subprocess
 import sys
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from processes import WALKER_ROS, Process, wait_for_bag
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -120,6 +121,7 @@ def test_the_contract_topics_are_subscribed_at_start_up_with_their_types(ros, tm
 STEPPER = """
 import sys, time
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -178,7 +180,8 @@ def test_a_run_started_once_the_recorder_is_ready_is_recorded_from_its_first_ste
 
 def test_sim_time_log_times_before_and_after_the_first_clock(ros, tmp_path):
     """Header stamps and /clock values are the log times; a message without a stamp gets the
-    latest one received (0 before the first), never 1 ns, 2 ns, ..."""
+    latest one received (0 before the first), never 1 ns, 2 ns, ...; so does one stamped in
+    wall time by a node on the wall clock (a trainer without use_sim_time)."""
     out = tmp_path / "sim_time"
     params = [Parameter("output", value=str(out)), Parameter("use_sim_time", value=True)]
     recorder = ros.add(RecorderNode, parameter_overrides=params)
@@ -188,6 +191,9 @@ def test_sim_time_log_times_before_and_after_the_first_clock(ros, tmp_path):
     clock = node.create_publisher(Clock, contract.CLOCK, qos)
     joints = node.create_publisher(JointState, contract.JOINT_STATES, qos)
     commands = node.create_publisher(Float64MultiArray, contract.COMMANDS, qos)
+    progress = node.create_publisher(DiagnosticArray, contract.TRAINER_PROGRESS, qos)
+    wall_stamped = DiagnosticArray()
+    wall_stamped.header.stamp = node.get_clock().now().to_msg()
     joint_states = contract.new_messages().joint_states
     joint_states.header.stamp = contract.stamp(350)  # 7 s
     sent = [
@@ -196,6 +202,7 @@ def test_sim_time_log_times_before_and_after_the_first_clock(ros, tmp_path):
         (reward, Float64(data=2.0)),
         (joints, joint_states),
         (commands, Float64MultiArray(data=[0.0] * 4)),
+        (progress, wall_stamped),
     ]
     for n, (pub, msg) in enumerate(sent, 1):
         assert ros.spin_until(lambda p=pub: p.get_subscription_count() > 0, timeout=10)
@@ -211,6 +218,7 @@ def test_sim_time_log_times_before_and_after_the_first_clock(ros, tmp_path):
         ("/reward", 5 * seconds),
         ("/joint_states", 7 * seconds),
         ("/effort_controller/commands", 7 * seconds),
+        (f"/{contract.TRAINER_PROGRESS}", 7 * seconds),
     ]
     assert bags.info(out).log_time == bags.SIM_TIME
 

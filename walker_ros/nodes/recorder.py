@@ -27,6 +27,9 @@ DEFAULT_TOPICS = list(contract.TOPIC_TYPES)
 DEPTH = 1000  # per topic: a lockstep burst while the disk is slow must not drop any
 DISCOVERY_PERIOD = 0.5  # s, looking for topics not seen yet
 FLUSH_PERIOD = 1.0  # s: at most this much is lost to a SIGKILL (then `walker-ros bag reindex`)
+# A sim-time stamp this close to the wall clock is none: sim time counts from 0, and a run
+# would have to go on for decades to get here.
+WALL_CLOCK_SPAN_NS = 365 * 24 * 3600 * 10**9
 
 
 def default_output() -> str:
@@ -76,8 +79,8 @@ class RecorderNode(Node):
     the bag from its first message; other topics are subscribed when discovery finds them.
 
     Log times: when a message was received (rosbag2's default), or with `use_sim_time` the sim
-    time it carries: its header stamp, the /clock value, or for a message without either the
-    latest such time received (0 before the first)."""
+    time it carries: its header stamp, the /clock value, or for a message without either (or
+    stamped in wall time) the latest such time received (0 before the first)."""
 
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
@@ -205,9 +208,13 @@ class RecorderNode(Node):
         return t
 
     def sim_stamp(self, data: bytes) -> int:
-        """The stamp a message starts with (a Header's, or a Clock's), now the latest."""
+        """The stamp a message starts with (a Header's, or a Clock's), now the latest; the
+        latest sim time for one stamped in wall time by a node on the wall clock (a trainer
+        without use_sim_time), which would end a bag of seconds decades later."""
         with contextlib.suppress(cdr.CdrError):  # not little-endian CDR: the latest sim time
-            self.sim_now = cdr.stamp_ns(data)
+            stamp = cdr.stamp_ns(data)
+            if abs(stamp - time.time_ns()) > WALL_CLOCK_SPAN_NS:
+                self.sim_now = stamp
         return self.sim_now
 
     def latest_sim_time(self, data: bytes) -> int:
