@@ -8,12 +8,12 @@ from scripts import load_script
 
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
-from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
+from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros, sensed
 from walker_ros.learning.collection import Collector, EnvSpec, Exploration
 from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, training_record
 from walker_ros.learning.training import TrainConfig, train_td3
 from walker_ros.robot.action_repeat import ActionRepeat, RepeatAct, repeat_of
-from walker_ros.robot.perturbations import Conditions
+from walker_ros.robot.perturbations import Conditions, PerturbedWalker
 from walker_ros.robot.walker_env import make_env
 from walker_ros.testing import next_domain_id
 
@@ -143,20 +143,23 @@ def test_the_trained_file_decides_as_it_was_trained(repeat_model):
     agent = TD3.load_policy(repeat_model)
     act = load_act("td3", repeat_model)
     assert isinstance(act, RepeatAct) and act.repeat == 3
-    actor, env = NumpyActor(agent.actor), ActionRepeat(make_env(), 3)
-    returns, lengths, obs = [], [], env.reset(seed=5)[0]
+    # The oracle: decide on every third step's observation as sensed, hold it for three.
+    actor, sim = NumpyActor(agent.actor), PerturbedWalker()
+    returns, lengths, step = [], [], sim.reset(seed=5)
     for _ in range(2):  # evaluate's rule: reset(seed) once, then plain resets
-        total, steps, done = 0.0, 0, False
-        while not done:
-            obs, reward, terminated, truncated, info = env.step(actor(obs))
-            total, steps = total + reward, steps + info["env_steps"]
-            done = terminated or truncated
+        total = 0.0
+        while not step.done:
+            action = actor(sensed(step))
+            for _ in range(3):
+                step = sim.step(action)
+                total += step.reward
+                if step.done:
+                    break
         returns.append(total)
-        lengths.append(steps)
-        obs = env.reset()[0]
-    deployed = evaluate(act, 2, seed=5)  # its observations pass through the sensor messages
-    assert deployed.steps == lengths
-    assert deployed.returns == pytest.approx(returns, abs=1e-3)
+        lengths.append(sim.episode_steps)
+        step = sim.reset()
+    deployed = evaluate(act, 2, seed=5)
+    assert deployed.steps == lengths and deployed.returns == returns
 
 
 def test_the_trained_file_gives_the_same_returns_through_ros(repeat_model, monkeypatch):
