@@ -4,6 +4,7 @@ resume, the trainer's `algorithm:=dqn` and `dqn_policy`'s errors."""
 from __future__ import annotations
 
 import csv
+import statistics
 
 import numpy as np
 import pytest
@@ -99,10 +100,13 @@ def test_another_learners_model_is_one_error_line(other):
     assert str(model_path(*other)) in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_the_shipped_model_walks():
-    """dqn.pt: the snapshot chosen on 100 selection episodes (docs/models.md), 3 of them here."""
-    result = evaluate(load_act("dqn"), 3, seed=2_000_000)
-    assert min(result.returns) > 300 and result.outcomes == ["finished"] * 3
+    """dqn.pt: the snapshot chosen on 100 selection episodes, 1% of them falls (docs/models.md).
+    12 of them here: which ones fall depends on the CPU's last bits, how many does not (more
+    than 3 falls has odds under 1 in 1,000 at a fall rate of 3%)."""
+    result = evaluate(load_act("dqn"), 12, seed=2_000_000)
+    assert result.outcomes.count("fell") <= 3 and statistics.median(result.returns) > 300
 
 
 def test_the_trainer_learns_and_writes_a_loadable_model(ros, tmp_path):

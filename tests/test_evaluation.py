@@ -80,15 +80,25 @@ def test_bad_model_file_is_one_line_and_exit_2(tmp_path, capsys, content, policy
     assert err[-1].startswith("error: ") and str(model) in err[-1]
 
 
+def first_episode(model: str, fell: bool) -> tuple[int, Evaluation]:
+    """The first seed from 11 whose one hardcore episode falls at an obstacle (or crosses
+    without a fall) on this machine."""
+    for seed in range(11, 61):
+        result = evaluate(load_act("td3", model), 1, seed=seed, hardcore=True)
+        if (result.outcomes == ["fell"]) == fell == bool(result.fell_at[0]):
+            return seed, result
+    pytest.fail(f"no episode of seeds 11..60 with fell={fell} for the {model} model")
+
+
 @pytest.mark.slow
-def test_the_hardcore_model_crosses_the_hardcore_sim_through_ros_as_in_process(own_domain):
+def test_the_hardcore_sim_through_ros_gives_the_in_process_crossing_and_fall(own_domain):
     """Stumps, pits and stairs in lockstep: the sim node with hardcore:=true and the policy
-    node give the in-process returns exactly, and the same obstacle for each fall."""
-    local = evaluate(load_act("td3", "hardcore"), 3, seed=11, hardcore=True)
-    through_ros = evaluate_through_ros(load_act("td3", "hardcore"), 3, seed=11, hardcore=True)
-    assert through_ros.returns == local.returns
-    assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
-    assert through_ros.fell_at == local.fell_at and "fell" in local.outcomes
-    assert all(
-        bool(kind) == (outcome == "fell") for kind, outcome in zip(local.fell_at, local.outcomes)
-    )
+    node give the in-process returns exactly, and the same obstacle for a fall. The episodes
+    are found on this machine: the hardcore model crosses about 95% of them, the robust model
+    (normal terrain) falls in nearly all."""
+    for model, fell in (("hardcore", False), ("robust", True)):
+        seed, local = first_episode(model, fell)
+        through_ros = evaluate_through_ros(load_act("td3", model), 1, seed=seed, hardcore=True)
+        assert through_ros.returns == local.returns
+        assert through_ros.outcomes == local.outcomes and through_ros.steps == local.steps
+        assert through_ros.fell_at == local.fell_at

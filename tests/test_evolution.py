@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import statistics
 
 import numpy as np
 import pytest
@@ -219,8 +220,11 @@ def test_a_run_can_start_from_an_evolved_policy(tmp_path):
         Evolution(tiny("es", hidden=(16,), init_policy=str(tmp_path / "start.npz")))
 
 
+@pytest.mark.slow
 def test_the_shipped_model_walks():
-    """ga.npz: the ES centre chosen on 100 selection episodes (docs/models.md), 3 of them here."""
-    result = evaluate(load_act("ga"), 3, seed=2_000_000)
-    assert min(result.returns) > 280 and result.outcomes == ["finished"] * 3
+    """ga.npz: the ES centre chosen on 100 selection episodes, 5% of them falls (docs/models.md).
+    20 of them here: which ones fall depends on the CPU's last bits, how many does not (more
+    than 6 falls has odds under 1 in 1,000 at a fall rate of 7%)."""
+    result = evaluate(load_act("ga"), 20, seed=2_000_000)
+    assert result.outcomes.count("fell") <= 6 and statistics.median(result.returns) > 280
     assert EvolvedPolicy.record(model_path("ga"))["generation"] == 403

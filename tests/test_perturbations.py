@@ -1,6 +1,7 @@
 """Each real-robot condition changes what it should and nothing else; nominal is Gymnasium."""
 
 import json
+import statistics
 
 import numpy as np
 import pytest
@@ -370,12 +371,21 @@ def test_the_shipped_robust_model_reads_its_commands_and_agrees_through_ros(monk
     local = evaluate(load_act("td3", "robust"), 1, seed=21, conditions=conditions)
     through_ros = evaluate_through_ros(load_act("td3", "robust"), 1, seed=21, conditions=conditions)
     assert through_ros.returns == local.returns and through_ros.steps == local.steps
-    assert local.outcomes == ["finished"]  # it walks where the nominal model falls
-    nominal = evaluate(load_act("td3", "nominal"), 1, seed=21, conditions=conditions)
-    assert nominal.outcomes == ["fell"]
 
 
-def test_the_shipped_late_model_walks_a_late_slow_robot_as_in_process_through_ros(monkeypatch):
+@pytest.mark.slow
+def test_the_shipped_robust_model_walks_a_late_weak_robot_where_the_nominal_falls():
+    """20 ms late, motors at 80%: measured 0 of 30 falls for robust, 30 of 30 for nominal.
+    Which episodes fall depends on the CPU's last bits; these counts have odds under 1 in 500
+    of failing at fall rates of 5% and 90%."""
+    conditions = Conditions.parse({"command_delay": 1, "motor_strength": 0.8})
+    robust = evaluate(load_act("td3", "robust"), 10, seed=21, conditions=conditions)
+    nominal = evaluate(load_act("td3", "nominal"), 10, seed=21, conditions=conditions)
+    assert robust.outcomes.count("fell") <= 3 and statistics.median(robust.returns) > 280
+    assert nominal.outcomes.count("fell") >= 6
+
+
+def test_the_shipped_late_model_decides_a_late_slow_robot_as_in_process_through_ros(monkeypatch):
     """60 ms late at 12.5 Hz: it decides every second step (RepeatAct), so at every command
     the sim latches, and it reads its last command (HistoryAct)."""
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
@@ -385,9 +395,17 @@ def test_the_shipped_late_model_walks_a_late_slow_robot_as_in_process_through_ro
     local = evaluate(load_act("td3", "late"), 1, seed=21, conditions=conditions)
     through_ros = evaluate_through_ros(load_act("td3", "late"), 1, seed=21, conditions=conditions)
     assert through_ros.returns == local.returns and through_ros.steps == local.steps
-    assert local.outcomes == ["finished"]
-    robust = evaluate(load_act("td3", "robust"), 1, seed=21, conditions=conditions)
-    assert robust.outcomes == ["fell"]
+
+
+@pytest.mark.slow
+def test_the_shipped_late_model_walks_at_12_5_hz_where_the_robust_model_falls():
+    """Commands every 80 ms: measured 0 of 20 falls for late, 12 of 20 for robust. These
+    counts have odds under 1 in 500 of failing at fall rates of 2% and 60%."""
+    conditions = Conditions.parse({"control_period": 4})
+    late = evaluate(load_act("td3", "late"), 12, seed=21, conditions=conditions)
+    robust = evaluate(load_act("td3", "robust"), 12, seed=21, conditions=conditions)
+    assert late.outcomes.count("fell") <= 2 and statistics.median(late.returns) > 280
+    assert robust.outcomes.count("fell") >= 2
 
 
 def test_a_policy_node_takes_the_robust_model_by_name(ros):
