@@ -631,6 +631,54 @@ def test_every_launch_argument_in_the_docs_is_declared():
     assert not problems, "launch arguments not declared:\n" + "\n".join(problems)
 
 
+POLICY_EXECUTABLES = [name for name in EXECUTABLES if name.endswith("_policy")]
+
+
+def table_rows(path: Path, header: str) -> list[list[str]]:
+    """The body rows of the Markdown table whose header row starts with `header`, as cells."""
+    rows, inside = [], False
+    for line in path.read_text().splitlines():
+        if line.startswith(header):
+            inside = True
+        elif inside and line.startswith("|"):
+            if not re.match(r"^\|[-| :]+\|$", line):
+                rows.append([cell.strip() for cell in line.strip().strip("|").split("|")])
+        elif inside:
+            break
+    assert rows, f"{path.relative_to(ROOT)}: no table headed {header!r}"
+    return rows
+
+
+def code_spans(text: str) -> list[str]:
+    return re.findall(r"`([^`]*)`", text)
+
+
+def walk_launch_rows() -> dict[str, list[str]]:
+    """docs/running-on-ros.md's table of launch arguments: walk's rows by argument cell."""
+    rows = table_rows(ROOT / "docs" / "running-on-ros.md", "| launch | argument |")
+    return {row[1]: row for row in rows if row[0] == "walk"}
+
+
+def test_every_or_list_of_policy_executables_names_them_all():
+    """`ros2 run walker_ros td3_policy  # or lstm_policy, ...`: every policy executable."""
+    found = []
+    for path in doc_files():
+        for block in fenced_blocks(path):
+            for offset, line in enumerate(block.lines):
+                listed = re.match(r"^ros2 run walker_ros (\w+_policy)\s+# or (.*)$", line)
+                if listed:
+                    others = [name.strip() for name in listed.group(2).split(",")]
+                    found.append((where(path, block.line + offset), [listed.group(1), *others]))
+    assert len(found) >= 2, "no `td3_policy  # or ...` line in README.md and docs/"
+    for place, names in found:
+        assert sorted(names) == sorted(POLICY_EXECUTABLES), f"{place}: {names}"
+
+
+def test_the_walk_launch_table_lists_every_policy_the_launch_takes():
+    listed = code_spans(walk_launch_rows()["`policy`"][3])
+    assert tuple(listed) == launch_arguments("walk.launch.py")["policy"]
+
+
 def test_every_relative_link_resolves():
     problems = [problem for path in doc_files() for problem in link_problems(path)]
     assert not problems, "\n".join(problems)
