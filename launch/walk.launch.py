@@ -26,7 +26,8 @@ OVERRIDES = {
     "model": (
         "policy",
         str,
-        "the policy's model: a file or a shipped name (robust, nominal, hardcore)",
+        "the policy's model: a file or a name its policy ships, the default first (td3: robust,"
+        " nominal, hardcore, late; lstm, qlearning, mc, ga, dqn: nominal; random: none)",
     ),
     "use_sim_time": ("all", bool, "every node on the sim's /clock: true or false"),
 }

@@ -679,6 +679,35 @@ def test_the_walk_launch_table_lists_every_policy_the_launch_takes():
     assert tuple(listed) == launch_arguments("walk.launch.py")["policy"]
 
 
+def test_the_shipped_model_names_are_listed_per_policy():
+    """docs/parameters.md's table and walk.launch.py's `model` description name, per policy,
+    the shipped models of walker_ros.deployment.models.SHIPPED, the default first."""
+    from walker_ros.deployment.models import SHIPPED
+
+    rows = table_rows(ROOT / "docs" / "parameters.md", "| policy node |")
+    table = {code_spans(row[0])[0]: row for row in rows}
+    assert list(table) == POLICY_EXECUTABLES
+    for node, row in table.items():
+        models = SHIPPED.get(node.removesuffix("_policy"), {})
+        assert code_spans(row[1]) == list(models), f"docs/parameters.md: {node}'s names"
+        assert code_spans(row[2]) == list(models.values()), f"docs/parameters.md: {node}'s files"
+    tree = ast.parse((ROOT / "launch" / "walk.launch.py").read_text())
+    (overrides,) = [
+        node.value
+        for node in tree.body
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "OVERRIDES"
+    ]
+    model = overrides.values[[key.value for key in overrides.keys].index("model")]
+    described = ast.literal_eval(model.elts[2])
+    names: dict[str, list[str]] = {}
+    for group in described.rpartition("(")[2].rstrip(")").split("; "):
+        policies, _, models = group.partition(": ")
+        for policy in policies.split(", "):
+            names[policy] = [] if models == "none" else models.split(", ")
+    assert set(names) == set(launch_arguments("walk.launch.py")["policy"]), described
+    assert names == {policy: list(SHIPPED.get(policy, {})) for policy in names}, described
+
+
 def test_every_relative_link_resolves():
     problems = [problem for path in doc_files() for problem in link_problems(path)]
     assert not problems, "\n".join(problems)

@@ -107,7 +107,8 @@ class TrainerNode(Node):
         self.init_policy = declare_(
             "init_policy",
             "",
-            "td3: a policy file (or a shipped name: robust, nominal) whose actor starts the run",
+            "td3: a policy file (or a shipped td3 name: robust, nominal, hardcore, late) whose "
+            "actor starts the run",
         )
         self.critic_warmup = declare_(
             "critic_warmup", 0, "td3: first updates that train only the critics", minimum=0
