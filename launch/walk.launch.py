@@ -139,7 +139,10 @@ def generate_launch_description():
             "record", default_value="false", description="record a bag with the recorder"
         ),
         DeclareLaunchArgument(
-            "bag", default_value="", description="the bag's folder (default: a dated name)"
+            "bag",
+            default_value="",
+            description="the bag's folder (default: walker_ros_YYYYmmdd_HHMMSS, in the working "
+            "folder)",
         ),
         DeclareLaunchArgument(
             "rviz", default_value="false", description="open RViz with rviz/walker.rviz"

@@ -708,6 +708,28 @@ def test_the_shipped_model_names_are_listed_per_policy():
     assert names == {policy: list(SHIPPED.get(policy, {})) for policy in names}, described
 
 
+def test_the_default_bag_name_is_the_recorders(tmp_path, monkeypatch):
+    """`walker_ros_YYYYmmdd_HHMMSS` in the launch table, the recorder's parameters and the
+    launch file is what the recorder names a bag when given none."""
+    from walker_ros.nodes.recorder import default_output
+
+    monkeypatch.chdir(tmp_path)
+    name = default_output()
+    fields = {"YYYY": r"\d{4}", "mm": r"\d{2}", "dd": r"\d{2}", "HH": r"\d{2}", "MM": r"\d{2}"}
+    fields["SS"] = r"\d{2}"
+    launch = (ROOT / "launch" / "walk.launch.py").read_text()
+    parameters = (ROOT / "docs" / "parameters.md").read_text()
+    places = {
+        "docs/running-on-ros.md": walk_launch_rows()["`record`, `bag`"][2],
+        "docs/parameters.md": re.search(r"^\| `output` \| (.*?) \|", parameters, re.M).group(1),
+        "launch/walk.launch.py": re.search(r"default: (\w+)", launch).group(1),
+    }
+    for place, text in places.items():
+        (pattern,) = re.findall(r"walker_ros_\w+", text) or [text]
+        regex = re.sub("|".join(fields), lambda m: fields[m.group(0)], pattern)
+        assert re.fullmatch(regex, name), f"{place}: {pattern} is not how {name} is made"
+
+
 def test_every_relative_link_resolves():
     problems = [problem for path in doc_files() for problem in link_problems(path)]
     assert not problems, "\n".join(problems)
