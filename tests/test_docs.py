@@ -730,6 +730,23 @@ def test_the_default_bag_name_is_the_recorders(tmp_path, monkeypatch):
         assert re.fullmatch(regex, name), f"{place}: {pattern} is not how {name} is made"
 
 
+def test_the_realtime_sim_line_says_how_often_it_publishes_before_a_command(ros, tmp_path):
+    """A realtime sim waiting for its first command resends its state every resend_period:
+    each `ros2 run walker_ros sim  # realtime ...` line says so, at that rate."""
+    sim = make_node(ros, "sim", tmp_path)
+    rate = 1.0 / sim.get_parameter("resend_period").value
+    lines = [
+        (where(path, block.line + offset), line)
+        for path in doc_files()
+        for block in fenced_blocks(path)
+        for offset, line in enumerate(block.lines)
+        if re.match(r"^ros2 run walker_ros sim\s+# realtime", line)
+    ]
+    assert len(lines) >= 2, "no `ros2 run walker_ros sim  # realtime` line"
+    for place, line in lines:
+        assert "50 Hz" in line and f"{rate:g} Hz" in line, f"{place}: {line}"
+
+
 def test_every_relative_link_resolves():
     problems = [problem for path in doc_files() for problem in link_problems(path)]
     assert not problems, "\n".join(problems)
