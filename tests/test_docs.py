@@ -747,6 +747,11 @@ def test_the_realtime_sim_line_says_how_often_it_publishes_before_a_command(ros,
         assert "50 Hz" in line and f"{rate:g} Hz" in line, f"{place}: {line}"
 
 
+def test_the_readme_is_a_page_of_at_most_200_lines():
+    lines = len((ROOT / "README.md").read_text().splitlines())
+    assert lines <= 200, f"README.md has {lines} lines: move the detail into docs/"
+
+
 def test_every_relative_link_resolves():
     problems = [problem for path in doc_files() for problem in link_problems(path)]
     assert not problems, "\n".join(problems)
