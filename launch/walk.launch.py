@@ -26,7 +26,8 @@ OVERRIDES = {
     "model": (
         "policy",
         str,
-        "the policy's model: a file or a shipped name (robust, nominal, hardcore)",
+        "the policy's model: a file or a name its policy ships, the default first (td3: robust,"
+        " nominal, hardcore, late; lstm, qlearning, mc, ga, dqn: nominal; random: none)",
     ),
     "use_sim_time": ("all", bool, "every node on the sim's /clock: true or false"),
 }
@@ -138,7 +139,10 @@ def generate_launch_description():
             "record", default_value="false", description="record a bag with the recorder"
         ),
         DeclareLaunchArgument(
-            "bag", default_value="", description="the bag's folder (default: a dated name)"
+            "bag",
+            default_value="",
+            description="the bag's folder (default: walker_ros_YYYYmmdd_HHMMSS, in the working "
+            "folder)",
         ),
         DeclareLaunchArgument(
             "rviz", default_value="false", description="open RViz with rviz/walker.rviz"

@@ -631,6 +631,127 @@ def test_every_launch_argument_in_the_docs_is_declared():
     assert not problems, "launch arguments not declared:\n" + "\n".join(problems)
 
 
+POLICY_EXECUTABLES = [name for name in EXECUTABLES if name.endswith("_policy")]
+
+
+def table_rows(path: Path, header: str) -> list[list[str]]:
+    """The body rows of the Markdown table whose header row starts with `header`, as cells."""
+    rows, inside = [], False
+    for line in path.read_text().splitlines():
+        if line.startswith(header):
+            inside = True
+        elif inside and line.startswith("|"):
+            if not re.match(r"^\|[-| :]+\|$", line):
+                rows.append([cell.strip() for cell in line.strip().strip("|").split("|")])
+        elif inside:
+            break
+    assert rows, f"{path.relative_to(ROOT)}: no table headed {header!r}"
+    return rows
+
+
+def code_spans(text: str) -> list[str]:
+    return re.findall(r"`([^`]*)`", text)
+
+
+def walk_launch_rows() -> dict[str, list[str]]:
+    """docs/running-on-ros.md's table of launch arguments: walk's rows by argument cell."""
+    rows = table_rows(ROOT / "docs" / "running-on-ros.md", "| launch | argument |")
+    return {row[1]: row for row in rows if row[0] == "walk"}
+
+
+def test_every_or_list_of_policy_executables_names_them_all():
+    """`ros2 run walker_ros td3_policy  # or lstm_policy, ...`: every policy executable."""
+    found = []
+    for path in doc_files():
+        for block in fenced_blocks(path):
+            for offset, line in enumerate(block.lines):
+                listed = re.match(r"^ros2 run walker_ros (\w+_policy)\s+# or (.*)$", line)
+                if listed:
+                    others = [name.strip() for name in listed.group(2).split(",")]
+                    found.append((where(path, block.line + offset), [listed.group(1), *others]))
+    assert len(found) >= 2, "no `td3_policy  # or ...` line in README.md and docs/"
+    for place, names in found:
+        assert sorted(names) == sorted(POLICY_EXECUTABLES), f"{place}: {names}"
+
+
+def test_the_walk_launch_table_lists_every_policy_the_launch_takes():
+    listed = code_spans(walk_launch_rows()["`policy`"][3])
+    assert tuple(listed) == launch_arguments("walk.launch.py")["policy"]
+
+
+def test_the_shipped_model_names_are_listed_per_policy():
+    """docs/parameters.md's table and walk.launch.py's `model` description name, per policy,
+    the shipped models of walker_ros.deployment.models.SHIPPED, the default first."""
+    from walker_ros.deployment.models import SHIPPED
+
+    rows = table_rows(ROOT / "docs" / "parameters.md", "| policy node |")
+    table = {code_spans(row[0])[0]: row for row in rows}
+    assert list(table) == POLICY_EXECUTABLES
+    for node, row in table.items():
+        models = SHIPPED.get(node.removesuffix("_policy"), {})
+        assert code_spans(row[1]) == list(models), f"docs/parameters.md: {node}'s names"
+        assert code_spans(row[2]) == list(models.values()), f"docs/parameters.md: {node}'s files"
+    tree = ast.parse((ROOT / "launch" / "walk.launch.py").read_text())
+    (overrides,) = [
+        node.value
+        for node in tree.body
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "OVERRIDES"
+    ]
+    model = overrides.values[[key.value for key in overrides.keys].index("model")]
+    described = ast.literal_eval(model.elts[2])
+    names: dict[str, list[str]] = {}
+    for group in described.rpartition("(")[2].rstrip(")").split("; "):
+        policies, _, models = group.partition(": ")
+        for policy in policies.split(", "):
+            names[policy] = [] if models == "none" else models.split(", ")
+    assert set(names) == set(launch_arguments("walk.launch.py")["policy"]), described
+    assert names == {policy: list(SHIPPED.get(policy, {})) for policy in names}, described
+
+
+def test_the_default_bag_name_is_the_recorders(tmp_path, monkeypatch):
+    """`walker_ros_YYYYmmdd_HHMMSS` in the launch table, the recorder's parameters and the
+    launch file is what the recorder names a bag when given none."""
+    from walker_ros.nodes.recorder import default_output
+
+    monkeypatch.chdir(tmp_path)
+    name = default_output()
+    fields = {"YYYY": r"\d{4}", "mm": r"\d{2}", "dd": r"\d{2}", "HH": r"\d{2}", "MM": r"\d{2}"}
+    fields["SS"] = r"\d{2}"
+    launch = (ROOT / "launch" / "walk.launch.py").read_text()
+    parameters = (ROOT / "docs" / "parameters.md").read_text()
+    places = {
+        "docs/running-on-ros.md": walk_launch_rows()["`record`, `bag`"][2],
+        "docs/parameters.md": re.search(r"^\| `output` \| (.*?) \|", parameters, re.M).group(1),
+        "launch/walk.launch.py": re.search(r"default: (\w+)", launch).group(1),
+    }
+    for place, text in places.items():
+        (pattern,) = re.findall(r"walker_ros_\w+", text) or [text]
+        regex = re.sub("|".join(fields), lambda m: fields[m.group(0)], pattern)
+        assert re.fullmatch(regex, name), f"{place}: {pattern} is not how {name} is made"
+
+
+def test_the_realtime_sim_line_says_how_often_it_publishes_before_a_command(ros, tmp_path):
+    """A realtime sim waiting for its first command resends its state every resend_period:
+    each `ros2 run walker_ros sim  # realtime ...` line says so, at that rate."""
+    sim = make_node(ros, "sim", tmp_path)
+    rate = 1.0 / sim.get_parameter("resend_period").value
+    lines = [
+        (where(path, block.line + offset), line)
+        for path in doc_files()
+        for block in fenced_blocks(path)
+        for offset, line in enumerate(block.lines)
+        if re.match(r"^ros2 run walker_ros sim\s+# realtime", line)
+    ]
+    assert len(lines) >= 2, "no `ros2 run walker_ros sim  # realtime` line"
+    for place, line in lines:
+        assert "50 Hz" in line and f"{rate:g} Hz" in line, f"{place}: {line}"
+
+
+def test_the_readme_is_a_page_of_at_most_200_lines():
+    lines = len((ROOT / "README.md").read_text().splitlines())
+    assert lines <= 200, f"README.md has {lines} lines: move the detail into docs/"
+
+
 def test_every_relative_link_resolves():
     problems = [problem for path in doc_files() for problem in link_problems(path)]
     assert not problems, "\n".join(problems)
