@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import secrets
 import shutil
 import signal
 import subprocess
@@ -210,8 +211,12 @@ class RayCluster:
 def ray_cluster(hosts, tmp_path) -> Iterator[RayCluster]:
     head, worker, _ = hosts
     domain_id = next_domain_id()
-    # Token authentication on every node: `ray start` makes ~/.ray/auth_token on the head.
-    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_USAGE_STATS_ENABLED": "0"}
+    # Token authentication on every node, with a token of the test's own: `ray start` makes
+    # none, and one in ~/.ray would be the user's.
+    token = tmp_path / "ray_auth_token"
+    token.write_text(secrets.token_hex(32))
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(token)}
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
     for name in ("RAY_ADDRESS", *LOCAL_RAY_ENV):  # a cluster across hosts, not one kept local
         env.pop(name, None)
     address = f"{head.address}:6379"
