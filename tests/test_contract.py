@@ -98,4 +98,9 @@ def test_episode_message_round_trip():
     assert contract.episode_summary(msg) == perturbed
     values = {kv.key: kv.value for kv in msg.status[0].values}
     assert values["late_runs"] == "1:9 2:2 5:1 10:1"  # lengths ascending, as documented
+    assert perturbed.console_line() == (
+        "episode 4: return 3.5 (fell at pit, 800 steps); no new command for 17 steps, "
+        "5 in a row at most"
+    )
+    assert summary.console_line() == "episode 3: return -12.2 (time_limit, 1600 steps)"
     assert values["terrain"] == "hardcore" and values["obstacles"] == "pit:2 stairs:1 stump:3"

@@ -370,6 +370,20 @@ class EpisodeSummary:
     obstacles: dict[str, int] = field(default_factory=dict)  # hardcore: "stump" -> how many
     fell_at: str = ""  # a fall on hardcore: the obstacle the hull had reached ("" if none)
 
+    def console_line(self) -> str:
+        """The sim's line on the console: the return, how it ended, and late commands."""
+        where = f" at {self.fell_at}" if self.fell_at else ""
+        line = (
+            f"episode {self.index}: return {self.episode_return:.1f} "
+            f"({self.outcome}{where}, {self.steps} steps)"
+        )
+        if self.late_steps:
+            line += (
+                f"; no new command for {self.late_steps} steps, "
+                f"{self.longest_late} in a row at most"
+            )
+        return line
+
 
 def format_counts(counts: dict) -> str:
     """Counts as the message carries them: "1:40 2:7", keys ascending ("" for none)."""

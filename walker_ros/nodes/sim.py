@@ -235,9 +235,7 @@ class SimNode(Node):
         # A console is how a launch user sees progress. Lockstep sims serve a learner or an
         # evaluation, which log their own, at hundreds of episodes a minute: throttled there.
         self.get_logger().info(
-            f"episode {summary.index}: return {summary.episode_return:.1f} "
-            f"({outcome}, {summary.steps} steps)",
-            throttle_duration_sec=EPISODE_LOG_THROTTLE[self.mode],
+            summary.console_line(), throttle_duration_sec=EPISODE_LOG_THROTTLE[self.mode]
         )
 
     def command_step(self, action: np.ndarray) -> None:
