@@ -3,6 +3,9 @@
     ros2 launch walker_ros walk.launch.py policy:=td3 record:=true bag:=run1 rviz:=true
     ros2 launch walker_ros walk.launch.py real_time_factor:=4 seed:=7 hardcore:=true
 
+On hardcore:=true with no model argument, td3 runs its hardcore model (unless the params file
+names one).
+
 The launch ends when any of its nodes ends (a recorder refusing an existing bag, a policy
 whose model does not load): the others are stopped, the error is on the console, and a node's
 failure makes `ros2 launch` exit 1. With rviz:=true and no RViz installed, nothing starts.
@@ -15,7 +18,7 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from walker_ros.nodes.launching import NODE_ENV, ending, require_package
+from walker_ros.nodes.launching import NODE_ENV, ending, require_package, terrain_model
 
 POLICIES = ["td3", "lstm", "qlearning", "mc", "ga", "dqn", "random"]
 # Launch arguments that set a node parameter when given; empty: the params file's value.
@@ -26,8 +29,9 @@ OVERRIDES = {
     "model": (
         "policy",
         str,
-        "the policy's model: a file or a name its policy ships, the default first (td3: robust,"
-        " nominal, hardcore, late; lstm, qlearning, mc, ga, dqn: nominal; random: none)",
+        "the policy's model: a file, or a name its policy ships, the default first (td3's on"
+        " hardcore:=true: hardcore) (td3: robust, nominal, hardcore, late; lstm, qlearning, mc,"
+        " ga, dqn: nominal; random: none)",
     ),
     "use_sim_time": ("all", bool, "every node on the sim's /clock: true or false"),
 }
@@ -64,6 +68,11 @@ def nodes(context):
     # holds every step and every command from the first on, however long discovery takes.
     audience = {"wait_for_subscribers": ["recorder"]} if record else {}
     policy = LaunchConfiguration("policy").perform(context)
+    if "model" not in overrides["policy"]:
+        hardcore = overrides["sim"].get("hardcore", False)
+        model = terrain_model(policy, hardcore, params_file.perform(context))
+        if model is not None:
+            overrides["policy"]["model"] = model
     # In a namespace the walker's TF goes there too: several walkers share frame names.
     tf = [("/tf", "tf"), ("/tf_static", "tf_static")] if namespace else []
     common = dict(
@@ -131,7 +140,9 @@ def generate_launch_description():
         ),
         *[
             DeclareLaunchArgument(
-                name, default_value="", description=f"{doc} (empty: the params file's)"
+                name,
+                default_value="",
+                description=f"{doc} (empty: the params file's, else the node's default)",
             )
             for name, (_, _, doc) in OVERRIDES.items()
         ],
@@ -141,8 +152,8 @@ def generate_launch_description():
         DeclareLaunchArgument(
             "bag",
             default_value="",
-            description="the bag's folder (default: walker_ros_YYYYmmdd_HHMMSS, in the working "
-            "folder)",
+            description="with record:=true, the bag's folder (empty: walker_ros_YYYYmmdd_HHMMSS"
+            " in the working folder)",
         ),
         DeclareLaunchArgument(
             "rviz", default_value="false", description="open RViz with rviz/walker.rviz"

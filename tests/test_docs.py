@@ -722,7 +722,7 @@ def test_the_default_bag_name_is_the_recorders(tmp_path, monkeypatch):
     places = {
         "docs/running-on-ros.md": walk_launch_rows()["`record`, `bag`"][2],
         "docs/parameters.md": re.search(r"^\| `output` \| (.*?) \|", parameters, re.M).group(1),
-        "launch/walk.launch.py": re.search(r"default: (\w+)", launch).group(1),
+        "launch/walk.launch.py": re.search(r"empty: (walker_ros_\w+)", launch).group(1),
     }
     for place, text in places.items():
         (pattern,) = re.findall(r"walker_ros_\w+", text) or [text]

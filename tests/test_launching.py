@@ -15,7 +15,7 @@ from types import SimpleNamespace
 import pytest
 from processes import WALKER_ROS
 
-from walker_ros.nodes.launching import NODE_ENV, NodeFailed, ending
+from walker_ros.nodes.launching import NODE_ENV, NodeFailed, ending, terrain_model
 from walker_ros.testing import next_domain_id
 
 # A stand-in for a launch process: starts one node, says its pid, then waits to be killed.
@@ -102,3 +102,18 @@ def test_a_node_that_ends_while_the_launch_shuts_down_is_no_failure(code):
     """Ctrl-C or another node's end: 255 is what launch reports for a child that asyncio's
     watcher lost although it exited cleanly; a signal's code is the stop that was asked."""
     assert ending("sim")(SimpleNamespace(returncode=code), SHUTTING_DOWN) is None
+
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+
+def test_the_hardcore_terrain_gets_the_policys_hardcore_model_unless_the_params_name_one(
+    tmp_path,
+):
+    walk = str(CONFIG / "walk.yaml")
+    assert terrain_model("td3", True, walk) == "hardcore"
+    assert terrain_model("td3", False, walk) is None
+    assert terrain_model("lstm", True, walk) is None  # it ships no hardcore model
+    named = tmp_path / "named.yaml"
+    named.write_text("w1:\n  td3_policy:\n    ros__parameters:\n      model: late\n")
+    assert terrain_model("td3", True, str(named)) is None

@@ -378,8 +378,9 @@ class EpisodeSummary:
             f"({self.outcome}{where}, {self.steps} steps)"
         )
         if self.late_steps:
+            steps = "step" if self.late_steps == 1 else "steps"
             line += (
-                f"; no new command for {self.late_steps} steps, "
+                f"; no new command for {self.late_steps} {steps}, "
                 f"{self.longest_late} in a row at most"
             )
         return line

@@ -5,6 +5,11 @@ Only the launch files import this (launch and launch_ros come with a ROS install
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import yaml
+
+from walker_ros.deployment.models import SHIPPED
 from walker_ros.nodes.stopping import STOP_WITH_PARENT
 
 # Every node of a launch file gets this: it stops (SIGTERM) when its launch process ends,
@@ -48,3 +53,22 @@ def require_package(package: str, wanted_by: str) -> None:
             f"(install ros-jazzy-{package.replace('_', '-')}, or leave {wanted_by} out): "
             "nothing was started"
         ) from None
+
+
+def terrain_model(policy: str, hardcore: bool, params_file: str) -> str | None:
+    """The model to give a policy the launch names none for: on the hardcore terrain, the
+    policy's shipped hardcore model unless the params file names a model; else None (the
+    policy's default)."""
+    if not hardcore or "hardcore" not in SHIPPED.get(policy, {}):
+        return None
+    return None if _sets(yaml.safe_load(Path(params_file).read_text()), "model") else "hardcore"
+
+
+def _sets(tree, name: str) -> bool:
+    """Whether a params file's tree sets parameter `name` for any node."""
+    if not isinstance(tree, dict):
+        return False
+    parameters = tree.get("ros__parameters")
+    if isinstance(parameters, dict) and name in parameters:
+        return True
+    return any(_sets(child, name) for key, child in tree.items() if key != "ros__parameters")
