@@ -12,7 +12,7 @@ import time
 
 from walker_ros.evaluation import fanout
 from walker_ros.evaluation.robustness import run_suite, target_rows
-from walker_ros.learning.hardware import cpu_name
+from walker_ros.learning.common.hardware import cpu_name
 
 
 def timed_suite(fan: fanout.Fanout, model: str, episodes: int) -> float:

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from walker_ros.evaluation.fanout import Fanout
+from walker_ros.learning.common.hardware import cpu_name
 from walker_ros.learning.evolution import EvolutionConfig
-from walker_ros.learning.hardware import cpu_name
 from walker_ros.learning.training import train_evolution
 
 

@@ -33,7 +33,7 @@ from walker_ros import contract
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.robustness import SUITE
-from walker_ros.learning.hardware import cpu_name
+from walker_ros.learning.common.hardware import cpu_name
 from walker_ros.robot.perturbations import Conditions, PerturbedWalker
 
 DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "93"))  # the caller's, else one of its own

@@ -18,8 +18,8 @@ import time
 import numpy as np
 import torch
 
-from walker_ros.learning.collection import EnvSpec
-from walker_ros.learning.hardware import cpp_compiler, cpu_name, native_bf16
+from walker_ros.learning.common.collection import EnvSpec
+from walker_ros.learning.common.hardware import cpp_compiler, cpu_name, native_bf16
 from walker_ros.learning.recipes import RECIPES
 from walker_ros.learning.td3 import TD3, TD3Config
 from walker_ros.learning.training import TrainConfig, train_td3

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
-from walker_ros.learning.hardware import cpu_flags, cpu_name, native_bf16
+from walker_ros.learning.common.hardware import cpu_flags, cpu_name, native_bf16
 
 BENCH = Path(__file__).resolve().parent
 ISA_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16")

@@ -19,7 +19,7 @@ from pathlib import Path
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 from walker_ros import bags
-from walker_ros.learning.hardware import cpu_name
+from walker_ros.learning.common.hardware import cpu_name
 
 DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "94"))  # the caller's, else one of its own
 WALKER_ROS = str(Path(sys.executable).with_name("walker-ros"))

@@ -44,8 +44,8 @@ from stable_baselines3.common.noise import NormalActionNoise
 from td3_speed import stable_baselines3
 
 from walker_ros.evaluation import fanout
-from walker_ros.learning.collection import EnvSpec
-from walker_ros.learning.hardware import choose_precision, cpu_name, precision_reason
+from walker_ros.learning.common.collection import EnvSpec
+from walker_ros.learning.common.hardware import choose_precision, cpu_name, precision_reason
 from walker_ros.learning.recipes import RECIPES
 from walker_ros.learning.td3 import TD3Config
 from walker_ros.learning.training import TrainConfig, train_td3

@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from walker_ros.learning.hardware import cpu_name
+from walker_ros.learning.common.hardware import cpu_name
 
 WALKER_ROS = Path(sys.executable).with_name("walker-ros")
 DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "92"))  # the caller's, else one of its own

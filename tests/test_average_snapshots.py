@@ -6,7 +6,8 @@ import torch
 from scripts import load_script
 
 from walker_ros.deployment.policies import load_act
-from walker_ros.learning.td3 import TD3, TD3Config, load_tensors, save_tensors
+from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
+from walker_ros.learning.td3 import TD3, TD3Config
 
 
 @pytest.fixture

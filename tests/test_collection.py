@@ -13,9 +13,10 @@ from torch.nn import functional as F
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
-from walker_ros.learning.collection import EnvSpec
-from walker_ros.learning.hardware import choose_precision
-from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config, load_tensors, training_record
+from walker_ros.learning.common.checkpoints import load_tensors, training_record
+from walker_ros.learning.common.collection import EnvSpec
+from walker_ros.learning.common.hardware import choose_precision
+from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config
 from walker_ros.learning.training import TrainConfig, train_td3
 
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)

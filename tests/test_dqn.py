@@ -14,10 +14,10 @@ from walker_ros.deployment.models import model_path
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
-from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.common.checkpoints import save_tensors
+from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.dqn import DQN, BranchingQ, DQNConfig, GreedyPolicy
 from walker_ros.learning.evolution import Evolution, EvolutionConfig, EvolvedPolicy
-from walker_ros.learning.td3 import save_tensors
 from walker_ros.learning.training import train_dqn
 from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.testing import next_domain_id

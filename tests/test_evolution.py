@@ -16,7 +16,7 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout
-from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.evolution import (
     Evolution,
     EvolutionConfig,

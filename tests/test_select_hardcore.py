@@ -3,7 +3,8 @@
 import pytest
 from scripts import load_script
 
-from walker_ros.learning.td3 import TD3, TD3Config, save_tensors
+from walker_ros.learning.common.checkpoints import save_tensors
+from walker_ros.learning.td3 import TD3, TD3Config
 
 
 @pytest.fixture

@@ -17,7 +17,7 @@ from processes import CpuWait, Process, wait_for_bag
 from rosbags.highlevel import AnyReader
 
 from walker_ros import bags
-from walker_ros.learning.td3 import load_tensors
+from walker_ros.learning.common.checkpoints import load_tensors
 from walker_ros.testing import next_domain_id
 
 pytestmark = pytest.mark.slow

@@ -14,8 +14,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from walker_ros.errors import ModelError
-from walker_ros.learning import hardware
-from walker_ros.learning.hardware import choose_compile, choose_device
+from walker_ros.learning.common import hardware
+from walker_ros.learning.common.hardware import choose_compile, choose_device
 from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, TwinCritic
 from walker_ros.learning.training import TrainConfig, train_td3
 
@@ -231,7 +231,7 @@ def train(tmp_path: Path, **config) -> tuple[list[str], dict]:
     cfg = TrainConfig(
         total_steps=300, out_dir=str(tmp_path), eval_interval=0, collect_in_worker=False, **config
     )
-    from walker_ros.learning.collection import EnvSpec
+    from walker_ros.learning.common.collection import EnvSpec
 
     train_td3(EnvSpec(), cfg, TD3Config(hidden=(16, 16), learning_starts=200), log=lines.append)
     return lines, json.loads((tmp_path / "config.json").read_text())

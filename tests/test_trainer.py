@@ -13,8 +13,9 @@ from rclpy.parameter import Parameter
 
 from walker_ros import contract
 from walker_ros.deployment.models import model_path
+from walker_ros.learning.common.checkpoints import load_tensors, training_record
 from walker_ros.learning.tabular import MonteCarlo, QLearning
-from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, load_tensors, training_record
+from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config
 from walker_ros.learning.training import train_tabular
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
@@ -279,7 +280,8 @@ def make_obs():
 
 
 def test_checkpoint_size_follows_the_buffer_not_its_capacity(tmp_path):
-    from walker_ros.learning.td3 import TD3Config, save_tensors
+    from walker_ros.learning.common.checkpoints import save_tensors
+    from walker_ros.learning.td3 import TD3Config
 
     agent = TD3(24, 4, TD3Config(buffer_size=200_000))
     for _ in range(10):

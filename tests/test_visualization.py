@@ -239,7 +239,7 @@ EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
 
 
 def write_run(folder, episodes=45, evals=3, torn_last_line=False):
-    """Small CSVs in the format walker_ros.learning.training writes."""
+    """Small CSVs in the format the training loops write (walker_ros.learning.common.logs)."""
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(0)
     with (folder / "episodes.csv").open("w", newline="") as f:
@@ -265,10 +265,10 @@ def write_run(folder, episodes=45, evals=3, torn_last_line=False):
 
 
 def test_training_writes_the_columns_the_plot_reads():
-    from walker_ros.learning import training  # imports torch: only the constants are checked
+    from walker_ros.learning.common import logs
 
-    assert training.EPISODE_FIELDS == EPISODE_FIELDS
-    assert training.EVAL_FIELDS == EVAL_FIELDS
+    assert logs.EPISODE_FIELDS == EPISODE_FIELDS
+    assert logs.EVAL_FIELDS == EVAL_FIELDS
 
 
 @pytest.mark.parametrize("extra", [[], ["--x", "steps", "--window", "5", "--every", "5"]])

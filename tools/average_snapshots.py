@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.td3 import load_tensors, save_tensors
+from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
 
 SNAPSHOT = re.compile(r"(?P<kind>actor|target)_(?P<step>\d+)\.pt")
 SHAPE_KEYS = ("format", "obs_dim", "act_dim")

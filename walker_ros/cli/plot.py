@@ -4,8 +4,8 @@
 Draws what the seed paper's figures 5-8 show: the average score over the past 10 episodes
 after every 10 episodes (figures 5, 6), every episode's score (figure 8), and the evaluation
 mean with its min/max band (figure 7), against training episodes or environment steps. Reads
-`episodes.csv` and `evals.csv` as `walker_ros.learning.training` writes them; a run still
-being written is fine (an incomplete last line is skipped).
+`episodes.csv` and `evals.csv` as the training loops write them (walker_ros.learning.common.logs);
+a run still being written is fine (an incomplete last line is skipped).
 """
 
 from __future__ import annotations

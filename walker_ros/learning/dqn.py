@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.td3 import load_tensors, training_record
+from walker_ros.learning.common.checkpoints import load_tensors, training_record
 
 FORMAT = "walker_ros.dqn/1"  # the policy file's kind, checked on load
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.robot.walker_env import FALL_REWARD
 
 METHODS = ("ga", "es")

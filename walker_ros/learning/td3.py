@@ -20,6 +20,7 @@ from torch.nn import functional as F
 from torch.optim.adam import adam
 
 from walker_ros.errors import ModelError
+from walker_ros.learning.common.checkpoints import load_tensors
 from walker_ros.learning.lstm import MemoryActor, MemoryTwinCritic, NumpyMemoryActor
 from walker_ros.robot.action_repeat import RepeatAct
 from walker_ros.robot.command_history import CommandHistory, HistoryAct
@@ -594,11 +595,6 @@ class TD3:
         return agent
 
 
-def training_record(path: str | Path) -> dict:
-    """What a shipped policy file says of its training (env steps, wall_s), if anything."""
-    return dict(load_tensors(path).get("record", {}))
-
-
 def _called_with(module: nn.Module, params: dict):
     """`module` as a function of its inputs, with `params` in place of its parameters."""
     return lambda *inputs: functional_call(module, params, inputs)
@@ -681,26 +677,3 @@ def _twin_optimizer_state(pair: dict) -> dict:
         }
     groups = [group | {"params": list(range(CRITIC_TENSORS))} for group in pair["param_groups"]]
     return {"state": state, "param_groups": groups}
-
-
-def save_tensors(state: dict, path: str | Path) -> None:
-    """Write atomically: a crash leaves the old file or the new one, never half of one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(state, tmp)
-    tmp.replace(path)
-
-
-def load_tensors(path: str | Path) -> dict:
-    """Load a torch file without unpickling code; ModelError when missing or corrupt."""
-    path = Path(path)
-    if not path.is_file():
-        raise ModelError(f"{path}: model file not found")
-    try:
-        state = torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as err:  # torch raises many types for a corrupt file
-        raise ModelError(f"{path}: cannot read model file ({type(err).__name__})") from None
-    if not isinstance(state, dict):
-        raise ModelError(f"{path}: not a walker_ros model file")
-    return state

@@ -21,7 +21,29 @@ from tqdm import tqdm
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout, this_node
-from walker_ros.learning.collection import EnvSpec, Exploration, InlineCollector, WorkerCollector
+from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
+from walker_ros.learning.common.collection import (
+    EnvSpec,
+    Exploration,
+    InlineCollector,
+    WorkerCollector,
+)
+from walker_ros.learning.common.hardware import (
+    choose_compile,
+    choose_device,
+    choose_precision,
+    cpu_name,
+    device_name,
+    precision_reason,
+)
+from walker_ros.learning.common.logs import (
+    EPISODE_FIELDS,
+    EVAL_FIELDS,
+    CsvLog,
+    logged_wall_s,
+    read_csv,
+)
+from walker_ros.learning.common.worker import Worker
 from walker_ros.learning.dqn import DQN, DQNConfig, GreedyPolicy
 from walker_ros.learning.evolution import (
     Evolution,
@@ -30,31 +52,11 @@ from walker_ros.learning.evolution import (
     atomic_savez,
     play,
 )
-from walker_ros.learning.hardware import (
-    choose_compile,
-    choose_device,
-    choose_precision,
-    cpu_name,
-    device_name,
-    precision_reason,
-)
-from walker_ros.learning.logs import CsvLog, read_csv
-from walker_ros.learning.td3 import (
-    TD3,
-    TD3Config,
-    deployed,
-    load_tensors,
-    numpy_actor,
-    save_tensors,
-)
-from walker_ros.learning.worker import Worker
+from walker_ros.learning.td3 import TD3, TD3Config, deployed, numpy_actor
 from walker_ros.robot.action_repeat import repeat_of
 from walker_ros.robot.memory import memory_of
 from walker_ros.robot.perturbations import EASING_CONDITIONS, Conditions
 from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable
-
-EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
-EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
 
 
 @dataclass
@@ -221,13 +223,6 @@ def _mean(losses: list[torch.Tensor]) -> float:
     return torch.stack(losses).mean().item() if losses else float("nan")
 
 
-def _wall_before(log: Path) -> float:
-    """The wall_s of a run's log at its last row (0 for a new run): wall time counts on from
-    the run's earlier processes, the whole run's training time."""
-    rows = read_csv(log)
-    return float(rows[-1]["wall_s"]) if rows else 0.0
-
-
 def _crossed(before: int, after: int, interval: int) -> bool:
     """Whether (before, after] holds a multiple of interval (0: never)."""
     return bool(interval) and before // interval != after // interval
@@ -300,7 +295,7 @@ class _TD3Run:
         self.evals_log = CsvLog(self.out / "evals.csv", EVAL_FIELDS)
         evals = read_csv(self.out / "evals.csv")
         self.best_mean = max((float(r["mean"]) for r in evals), default=-np.inf)
-        self.wall_before = _wall_before(self.out / "episodes.csv")
+        self.wall_before = logged_wall_s(self.out / "episodes.csv")
         self.start_time, self.start_step = time.perf_counter(), self.step
         exploration = Exploration(
             self.agent.act_dim,
@@ -681,7 +676,7 @@ def train_evolution(
     generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS)
     evals_log = CsvLog(out / "evals.csv", GENERATION_EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
-    wall_before = _wall_before(out / "generations.csv")
+    wall_before = logged_wall_s(out / "generations.csv")
     spec = EnvSpec(config.hardcore, dict(config.conditions))
     # Evaluations run the conditions as they end: a terrain_difficulty at nominal.
     spans = {n: v for n, v in config.conditions.items() if n not in EASING_CONDITIONS}
@@ -817,7 +812,7 @@ def train_dqn(
         step, episode = int(state["step"]), int(state["episode"])
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
     (out / "config.json").write_text(json.dumps({"dqn": dataclasses.asdict(config)}, indent=2))
-    wall_before = _wall_before(out / "episodes.csv")
+    wall_before = logged_wall_s(out / "episodes.csv")
     episodes_log = CsvLog(out / "episodes.csv", DQN_EPISODE_FIELDS)
     evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)

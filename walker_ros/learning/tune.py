@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from walker_ros.learning.collection import EnvSpec
+from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.recipes import RECIPES
 from walker_ros.learning.td3 import TD3Config
 from walker_ros.learning.training import TrainConfig, train_td3

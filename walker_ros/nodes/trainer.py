@@ -14,8 +14,8 @@ from rclpy.node import Node
 from walker_ros import contract
 from walker_ros.deployment.models import model_path
 from walker_ros.errors import ModelError
-from walker_ros.learning.collection import EnvSpec
-from walker_ros.learning.hardware import PRECISIONS, choose_device
+from walker_ros.learning.common.collection import EnvSpec
+from walker_ros.learning.common.hardware import PRECISIONS, choose_device
 from walker_ros.learning.recipes import RECIPES
 from walker_ros.nodes import stopping
 from walker_ros.nodes.conditions import declare_conditions

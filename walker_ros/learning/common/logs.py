@@ -5,6 +5,9 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
+EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
+
 
 class CsvLog:
     """Append-only CSV that survives restarts (header written once)."""
@@ -30,3 +33,10 @@ def read_csv(path: Path) -> list[dict]:
         return []
     with path.open(newline="") as f:
         return list(csv.DictReader(f))
+
+
+def logged_wall_s(log: Path) -> float:
+    """The wall_s of a run's log at its last row (0 for a new run): wall time counts on from
+    the run's earlier processes, the whole run's training time."""
+    rows = read_csv(log)
+    return float(rows[-1]["wall_s"]) if rows else 0.0

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from walker_ros.learning.worker import Worker
+from walker_ros.learning.common.worker import Worker
 from walker_ros.robot.action_repeat import ActionRepeat
 from walker_ros.robot.command_history import HistoryObservation
 from walker_ros.robot.memory import MemoryObservation
