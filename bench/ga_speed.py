@@ -19,8 +19,8 @@ import numpy as np
 
 from walker_ros.evaluation.fanout import Fanout
 from walker_ros.learning.common.hardware import cpu_name
-from walker_ros.learning.evolution import EvolutionConfig
-from walker_ros.learning.training import train_evolution
+from walker_ros.learning.evolution.evolution import EvolutionConfig
+from walker_ros.learning.evolution.training import train_evolution
 
 
 def timed(config: EvolutionConfig, start: Path | None, fan: Fanout) -> tuple[float, int, dict]:

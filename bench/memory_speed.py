@@ -18,8 +18,8 @@ import numpy as np
 import torch
 
 from walker_ros.learning.common.hardware import cpp_compiler, cpu_name
-from walker_ros.learning.recipes import RECIPES
-from walker_ros.learning.td3 import TD3, TD3Config
+from walker_ros.learning.td3.recipes import RECIPES
+from walker_ros.learning.td3.td3 import TD3, TD3Config
 from walker_ros.robot.memory import Memory
 
 WARM = 20

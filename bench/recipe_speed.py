@@ -20,9 +20,9 @@ import torch
 
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.hardware import cpp_compiler, cpu_name, native_bf16
-from walker_ros.learning.recipes import RECIPES
-from walker_ros.learning.td3 import TD3, TD3Config
-from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.learning.td3.recipes import RECIPES
+from walker_ros.learning.td3.td3 import TD3, TD3Config
+from walker_ros.learning.td3.training import TrainConfig, train_td3
 
 LEARNING_STARTS = 2_000
 WARM = 300  # updates before the timed steps: the compiled graphs are built by then

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from walker_ros.learning.common.collection import Collector, Exploration
-from walker_ros.learning.td3 import TD3, TD3Config
+from walker_ros.learning.td3.td3 import TD3, TD3Config
 from walker_ros.robot.walker_env import make_env
 
 

@@ -46,9 +46,9 @@ from td3_speed import stable_baselines3
 from walker_ros.evaluation import fanout
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.hardware import choose_precision, cpu_name, precision_reason
-from walker_ros.learning.recipes import RECIPES
-from walker_ros.learning.td3 import TD3Config
-from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.learning.td3.recipes import RECIPES
+from walker_ros.learning.td3.td3 import TD3Config
+from walker_ros.learning.td3.training import TrainConfig, train_td3
 
 CLASSIC_STEPS_TO_SOLVE = 340_000  # td3.pt (docs/models.md)
 FAST_EAGER_STEPS_TO_SOLVE = 170_000  # the fast recipe, eager: docs/time_to_solve, median seed

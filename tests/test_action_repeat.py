@@ -11,8 +11,8 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros, sensed
 from walker_ros.learning.common.checkpoints import load_tensors, training_record
 from walker_ros.learning.common.collection import Collector, EnvSpec, Exploration
-from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config
-from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.learning.td3.td3 import TD3, NumpyActor, TD3Config
+from walker_ros.learning.td3.training import TrainConfig, train_td3
 from walker_ros.robot.action_repeat import ActionRepeat, RepeatAct, repeat_of
 from walker_ros.robot.perturbations import Conditions, PerturbedWalker
 from walker_ros.robot.walker_env import make_env

@@ -7,7 +7,7 @@ from scripts import load_script
 
 from walker_ros.deployment.policies import load_act
 from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
-from walker_ros.learning.td3 import TD3, TD3Config
+from walker_ros.learning.td3.td3 import TD3, TD3Config
 
 
 @pytest.fixture

@@ -525,8 +525,8 @@ def test_render_finds_hardcore_and_reseeds_the_bag_does_not_show(ros, tmp_path):
 
 
 def test_an_exported_bag_fills_the_td3_replay_buffer(recording, tmp_path):
-    from walker_ros.learning.td3 import TD3
-    from walker_ros.learning.training import load_dataset
+    from walker_ros.learning.td3.td3 import TD3
+    from walker_ros.learning.td3.training import load_dataset
 
     out, _, _ = recording
     target, result = bags.export(out, tmp_path / "transitions")

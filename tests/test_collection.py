@@ -16,8 +16,8 @@ from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.common.checkpoints import load_tensors, training_record
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.hardware import choose_precision
-from walker_ros.learning.td3 import TD3, NumpyActor, TD3Config
-from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.learning.td3.td3 import TD3, NumpyActor, TD3Config
+from walker_ros.learning.td3.training import TrainConfig, train_td3
 
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
 

@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 
 from walker_ros.contract import ACT_DIM, OBS_DIM
 from walker_ros.deployment.models import model_path
-from walker_ros.learning.td3 import TD3
+from walker_ros.learning.td3.td3 import TD3
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.trainer import TrainerNode
@@ -137,7 +137,7 @@ def test_each_ga_stage_file_starts_the_trainer_as_its_recorded_run(
 ):
     """All but the generations (the files stop where the recorded runs were stopped by hand)
     and the ES stage's starting file (a copy of the first stage's best.npz)."""
-    from walker_ros.learning.evolution import Evolution, EvolutionConfig, EvolvedPolicy
+    from walker_ros.learning.evolution.evolution import Evolution, EvolutionConfig, EvolvedPolicy
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "runs/ga").mkdir(parents=True)

@@ -16,9 +16,9 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
 from walker_ros.learning.common.checkpoints import save_tensors
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.dqn import DQN, BranchingQ, DQNConfig, GreedyPolicy
-from walker_ros.learning.evolution import Evolution, EvolutionConfig, EvolvedPolicy
-from walker_ros.learning.training import train_dqn
+from walker_ros.learning.dqn.dqn import DQN, BranchingQ, DQNConfig, GreedyPolicy
+from walker_ros.learning.dqn.training import train_dqn
+from walker_ros.learning.evolution.evolution import Evolution, EvolutionConfig, EvolvedPolicy
 from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.testing import next_domain_id
 

@@ -17,7 +17,7 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.evolution import (
+from walker_ros.learning.evolution.evolution import (
     Evolution,
     EvolutionConfig,
     EvolvedPolicy,
@@ -25,7 +25,7 @@ from walker_ros.learning.evolution import (
     centred_ranks,
     play,
 )
-from walker_ros.learning.training import train_evolution
+from walker_ros.learning.evolution.training import train_evolution
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
 

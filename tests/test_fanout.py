@@ -20,7 +20,7 @@ from walker_ros.evaluation import fanout
 from walker_ros.evaluation.evaluate import evaluate, evaluate_in_pieces, split_reason
 from walker_ros.evaluation.robustness import SUITE, run_suite
 from walker_ros.learning.common.checkpoints import save_tensors
-from walker_ros.learning.td3 import TD3, TD3Config
+from walker_ros.learning.td3.td3 import TD3, TD3Config
 from walker_ros.robot.perturbations import Conditions
 
 

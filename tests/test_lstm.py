@@ -13,9 +13,9 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
 from walker_ros.learning.common.checkpoints import load_tensors
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.lstm import NumpyMemoryActor
-from walker_ros.learning.td3 import TD3, TD3Config
-from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.learning.td3.lstm import NumpyMemoryActor
+from walker_ros.learning.td3.td3 import TD3, TD3Config
+from walker_ros.learning.td3.training import TrainConfig, train_td3
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.robot.action_repeat import RepeatAct

@@ -19,7 +19,7 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.common.checkpoints import save_tensors
-from walker_ros.learning.td3 import TD3, TD3Config
+from walker_ros.learning.td3.td3 import TD3, TD3Config
 from walker_ros.robot.action_repeat import RepeatAct
 from walker_ros.robot.command_history import HistoryAct
 from walker_ros.ros_env import RosWalkerEnv

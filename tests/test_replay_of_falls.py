@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from walker_ros.learning.common.logs import read_csv
-from walker_ros.learning.td3 import TD3Config
-from walker_ros.learning.training import FallsFirst, TrainConfig, train_td3
+from walker_ros.learning.td3.td3 import TD3Config
+from walker_ros.learning.td3.training import FallsFirst, TrainConfig, train_td3
 from walker_ros.robot.walker_env import FALL_REWARD, make_env
 
 

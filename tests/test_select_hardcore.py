@@ -4,7 +4,7 @@ import pytest
 from scripts import load_script
 
 from walker_ros.learning.common.checkpoints import save_tensors
-from walker_ros.learning.td3 import TD3, TD3Config
+from walker_ros.learning.td3.td3 import TD3, TD3Config
 
 
 @pytest.fixture

@@ -30,8 +30,8 @@ from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import LOCAL_RAY_ENV
 from walker_ros.evaluation.robustness import run_suite, target_rows
 from walker_ros.learning.common.checkpoints import load_tensors
-from walker_ros.learning.evolution import EvolutionConfig
-from walker_ros.learning.training import train_evolution
+from walker_ros.learning.evolution.evolution import EvolutionConfig
+from walker_ros.learning.evolution.training import train_evolution
 from walker_ros.testing import next_domain_id
 
 IP = shutil.which("ip")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.tabular import (
+from walker_ros.learning.tabular.tabular import (
     DEFAULT_ACTIONS,
     Discretizer,
     MonteCarlo,

@@ -16,8 +16,8 @@ from torch.nn import functional as F
 from walker_ros.errors import ModelError
 from walker_ros.learning.common import hardware
 from walker_ros.learning.common.hardware import choose_compile, choose_device
-from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config, TwinCritic
-from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.learning.td3.td3 import TD3, ReplayBuffer, TD3Config, TwinCritic
+from walker_ros.learning.td3.training import TrainConfig, train_td3
 
 DATA = Path(__file__).parent / "data"
 

@@ -9,9 +9,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import contract
-from walker_ros.learning import training
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.td3 import TD3Config
+from walker_ros.learning.td3 import training
+from walker_ros.learning.td3.td3 import TD3Config
 from walker_ros.robot import terrain
 from walker_ros.robot.perturbations import Conditions, PerturbedEnv, PerturbedWalker, Span
 from walker_ros.robot.walker_env import make_env

@@ -14,9 +14,9 @@ from rclpy.parameter import Parameter
 from walker_ros import contract
 from walker_ros.deployment.models import model_path
 from walker_ros.learning.common.checkpoints import load_tensors, training_record
-from walker_ros.learning.tabular import MonteCarlo, QLearning
-from walker_ros.learning.td3 import TD3, ReplayBuffer, TD3Config
-from walker_ros.learning.training import train_tabular
+from walker_ros.learning.tabular.tabular import MonteCarlo, QLearning
+from walker_ros.learning.tabular.training import train_tabular
+from walker_ros.learning.td3.td3 import TD3, ReplayBuffer, TD3Config
 from walker_ros.nodes.sim import SimNode
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode, train_until_done
@@ -281,7 +281,7 @@ def make_obs():
 
 def test_checkpoint_size_follows_the_buffer_not_its_capacity(tmp_path):
     from walker_ros.learning.common.checkpoints import save_tensors
-    from walker_ros.learning.td3 import TD3Config
+    from walker_ros.learning.td3.td3 import TD3Config
 
     agent = TD3(24, 4, TD3Config(buffer_size=200_000))
     for _ in range(10):
@@ -367,7 +367,7 @@ def test_n_step_targets_reach_the_learner(ros, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("shipped", ["nominal", "robust"])
 def test_the_numpy_actor_acts_as_the_torch_one(shipped):
-    from walker_ros.learning.td3 import NumpyActor
+    from walker_ros.learning.td3.td3 import NumpyActor
 
     agent = TD3.load_policy(model_path("td3", shipped))
     fast = NumpyActor(agent.actor)

@@ -10,7 +10,7 @@ import rclpy
 import yaml
 
 from walker_ros import cli
-from walker_ros.learning.tune import SearchError, read_search
+from walker_ros.learning.td3.tune import SearchError, read_search
 from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.testing import next_domain_id
 

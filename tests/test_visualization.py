@@ -307,8 +307,8 @@ def test_plot_without_evaluations_draws_the_training_curve(tmp_path):
 
 
 def test_plot_draws_a_genetic_algorithms_generations(tmp_path, capsys):
-    from walker_ros.learning.evolution import EvolutionConfig
-    from walker_ros.learning.training import train_evolution
+    from walker_ros.learning.evolution.evolution import EvolutionConfig
+    from walker_ros.learning.evolution.training import train_evolution
 
     config = EvolutionConfig(population=4, elite=2, generations=3, hidden=(8,), stall_steps=20,
                              eval_interval=2, eval_episodes=1)  # fmt: skip

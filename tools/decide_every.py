@@ -15,7 +15,7 @@ import sys
 
 from walker_ros.errors import ModelError
 from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
-from walker_ros.learning.td3 import TD3
+from walker_ros.learning.td3.td3 import TD3
 
 
 def main(argv: list[str] | None = None) -> int:

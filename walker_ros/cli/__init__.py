@@ -20,7 +20,7 @@ TOOLS = {
     "plot": "walker_ros.cli.plot",
     "bag": "walker_ros.cli.bag",
     "reproduce": "walker_ros.evaluation.reproduce",
-    "tune": "walker_ros.learning.tune",
+    "tune": "walker_ros.learning.td3.tune",
 }
 
 

@@ -93,7 +93,7 @@ def export_td3(model: str | Path, out: str | Path) -> Path:
     import onnx
     import torch
 
-    from walker_ros.learning.td3 import TD3
+    from walker_ros.learning.td3.td3 import TD3
 
     agent = TD3.load_policy(model)
     if agent.config.memory:

@@ -42,7 +42,7 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
     if policy in ("td3", "lstm"):
         import torch
 
-        from walker_ros.learning.td3 import TD3, deployed
+        from walker_ros.learning.td3.td3 import TD3, deployed
 
         torch.set_num_threads(1)
         agent = TD3.load_policy(path)
@@ -55,14 +55,14 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
         except ModelError as err:
             raise ModelError(f"{path}: {err}") from None
     if policy == "dqn":
-        from walker_ros.learning.dqn import GreedyPolicy
+        from walker_ros.learning.dqn.dqn import GreedyPolicy
 
         return GreedyPolicy.load(path)
     if policy == "ga":
-        from walker_ros.learning.evolution import EvolvedPolicy
+        from walker_ros.learning.evolution.evolution import EvolvedPolicy
 
         return EvolvedPolicy.load(path)
-    from walker_ros.learning.tabular import MonteCarlo, QLearning
+    from walker_ros.learning.tabular.tabular import MonteCarlo, QLearning
 
     if policy == "qlearning":
         return QLearning.load(path).act

@@ -20,9 +20,9 @@ from walker_ros.deployment.models import model_path
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.common.checkpoints import training_record
-from walker_ros.learning.dqn import GreedyPolicy
-from walker_ros.learning.evolution import EvolvedPolicy
-from walker_ros.learning.training import train_tabular
+from walker_ros.learning.dqn.dqn import GreedyPolicy
+from walker_ros.learning.evolution.evolution import EvolvedPolicy
+from walker_ros.learning.tabular.training import train_tabular
 from walker_ros.robot.walker_env import make_env
 
 # The learners the paper named as future work that walker_ros ships: row name, file record.

@@ -1,2 +1,2 @@
-"""Learning, no ROS: the learners (TD3 in plain torch, tabular Q-learning and Monte Carlo), the
-training loops, experience collection and the named recipes."""
+"""Learning, no ROS: a folder per learner (td3, tabular, evolution, dqn), each its algorithm and
+its training loop, and common/ for what they share."""

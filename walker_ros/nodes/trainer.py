@@ -16,7 +16,7 @@ from walker_ros.deployment.models import model_path
 from walker_ros.errors import ModelError
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.hardware import PRECISIONS, choose_device
-from walker_ros.learning.recipes import RECIPES
+from walker_ros.learning.td3.recipes import RECIPES
 from walker_ros.nodes import stopping
 from walker_ros.nodes.conditions import declare_conditions
 from walker_ros.nodes.parameters import declare
@@ -233,7 +233,7 @@ class TrainerNode(Node):
 
     def _declare_ga(self, declare_) -> None:
         """The ga.* parameters (EvolutionConfig's defaults), jobs and address."""
-        from walker_ros.learning.evolution import METHODS, EvolutionConfig
+        from walker_ros.learning.evolution.evolution import METHODS, EvolutionConfig
 
         recipe = EvolutionConfig()
         self.ga = {
@@ -307,7 +307,7 @@ class TrainerNode(Node):
         """The dqn.* parameters (DQNConfig's defaults); the steps, buffer, learning_starts,
         fall_reward, intervals and conditions are the trainer's own."""
         with stopping.deferred():  # a start-up signal inside torch's C++ import aborts it
-            from walker_ros.learning.dqn import DQNConfig
+            from walker_ros.learning.dqn.dqn import DQNConfig
 
         recipe = DQNConfig()
         self.dqn = {
@@ -333,7 +333,7 @@ class TrainerNode(Node):
             raise StartupError(f"dqn.hidden must be two positive widths, got {self.dqn['hidden']}")
 
     def _evolution_config(self):
-        from walker_ros.learning.evolution import EvolutionConfig
+        from walker_ros.learning.evolution.evolution import EvolutionConfig
 
         ga = dict(self.ga)
         fall_reward = ga.pop("fall_reward")
@@ -425,8 +425,8 @@ class TrainerNode(Node):
 
     def _train_td3(self, envs, out: Path, stopped: Callable[[], bool]) -> Path:
         with stopping.deferred():  # a start-up signal inside torch's C++ import aborts it
-            from walker_ros.learning.td3 import TD3Config
-            from walker_ros.learning.training import TrainConfig, train_td3
+            from walker_ros.learning.td3.td3 import TD3Config
+            from walker_ros.learning.td3.training import TrainConfig, train_td3
 
         try:
             init_policy = model_path(self.algorithm, self.init_policy) if self.init_policy else None
@@ -487,7 +487,7 @@ class TrainerNode(Node):
         from walker_ros.evaluation.fanout import Fanout, FanoutError
 
         with stopping.deferred():  # the training loops import torch
-            from walker_ros.learning.training import train_evolution
+            from walker_ros.learning.evolution.training import train_evolution
 
         if self.source != "local":
             raise StartupError("ga plays its candidates in its own envs or Ray tasks: source local")
@@ -507,8 +507,8 @@ class TrainerNode(Node):
 
     def _train_dqn(self, out: Path, stopped: Callable[[], bool]) -> Path:
         """The branching DQN in this process; OUTPUT/model.pt is the best evaluated policy."""
-        from walker_ros.learning.dqn import DQNConfig
-        from walker_ros.learning.training import train_dqn
+        from walker_ros.learning.dqn.dqn import DQNConfig
+        from walker_ros.learning.dqn.training import train_dqn
 
         if self.source != "local":
             raise StartupError("dqn steps its own env: source local")
@@ -543,7 +543,7 @@ class TrainerNode(Node):
         return model
 
     def _train_tabular(self, env, out: Path, stopped: Callable[[], bool]) -> Path:
-        from walker_ros.learning.training import train_tabular
+        from walker_ros.learning.tabular.training import train_tabular
 
         try:
             return train_tabular(

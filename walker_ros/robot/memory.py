@@ -2,8 +2,8 @@
 each an (observation, command) pair. No ROS.
 
 The window starts empty (zeros) at every episode, and an LSTM reads it anew at every step
-(walker_ros.learning.lstm): training (`MemoryObservation`) and deployment (`MemoryAct`) see the
-very same input, so a model acts in a policy node exactly as it learned. The input is the
+(walker_ros.learning.td3.lstm): training (`MemoryObservation`) and deployment (`MemoryAct`) see
+the very same input, so a model acts in a policy node exactly as it learned. The input is the
 observation followed by the window, oldest pair first.
 """
 

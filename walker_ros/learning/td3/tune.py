@@ -20,9 +20,9 @@ from pathlib import Path
 import yaml
 
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.recipes import RECIPES
-from walker_ros.learning.td3 import TD3Config
-from walker_ros.learning.training import TrainConfig, train_td3
+from walker_ros.learning.td3.recipes import RECIPES
+from walker_ros.learning.td3.td3 import TD3Config
+from walker_ros.learning.td3.training import TrainConfig, train_td3
 
 # Trainer parameters a search may vary, and what each sets: TD3Config's field or the run's.
 AGENT_PARAMETERS = (

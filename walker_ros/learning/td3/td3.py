@@ -1,7 +1,7 @@
 """TD3 (Fujimoto, van Hoof and Meger, 2018), read top to bottom as the paper's Algorithm 1.
 
 Networks, replay buffer, the update and save/load live here; the loop that feeds it experience
-is `walker_ros.learning.training`. Plain torch and numpy, no ROS.
+is training.py beside it. Plain torch and numpy, no ROS.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from torch.optim.adam import adam
 
 from walker_ros.errors import ModelError
 from walker_ros.learning.common.checkpoints import load_tensors
-from walker_ros.learning.lstm import MemoryActor, MemoryTwinCritic, NumpyMemoryActor
+from walker_ros.learning.td3.lstm import MemoryActor, MemoryTwinCritic, NumpyMemoryActor
 from walker_ros.robot.action_repeat import RepeatAct
 from walker_ros.robot.command_history import CommandHistory, HistoryAct
 from walker_ros.robot.memory import MemoryAct
@@ -76,7 +76,7 @@ class TD3Config:
     same stream's next step (ReplayBuffer.n_step_batch)."""
     memory: int = 0
     """Past steps (observation and command) an LSTM reads before the MLP (LSTM-TD3,
-    walker_ros.learning.lstm; the env's MemoryObservation appends them); 0: plain TD3."""
+    walker_ros.learning.td3.lstm; the env's MemoryObservation appends them); 0: plain TD3."""
     lstm_units: int = 64
     """With memory: the LSTM's width."""
     action_repeat: int = 1

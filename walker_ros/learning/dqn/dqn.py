@@ -3,7 +3,7 @@ Branching Architectures for Deep Reinforcement Learning", 2018), so 4 joints x `
 stand for bins^4 joint actions. A shared trunk, a dueling head per branch (a state value plus
 each bin's advantage), double-Q targets averaged over the branches, epsilon-greedy per joint.
 
-Its loop is walker_ros.learning.training.train_dqn. No ROS.
+Its loop is training.py beside it (train_dqn). No ROS.
 """
 
 from __future__ import annotations
