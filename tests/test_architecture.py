@@ -75,6 +75,21 @@ def test_each_layer_leaves_the_ones_above_it_alone():
                 assert not bad, f"{module} imports {sorted(bad)}"
 
 
+def test_a_learner_leaves_the_other_learners_alone():
+    """A learner is its folder under learning/ plus common/; common/ imports no learner."""
+    learning = PACKAGE / "learning"
+    learners = {p.name for p in learning.iterdir() if (p / "__init__.py").is_file()} - {"common"}
+    for path in learning.rglob("*.py"):
+        own = path.relative_to(learning).parts[0]
+        others = learners - {own}
+        bad = {
+            i
+            for i in imports(path)
+            if i.startswith("walker_ros.learning.") and i.split(".")[2] in others
+        }
+        assert not bad, f"{module_name(path)} imports {sorted(bad)}"
+
+
 def test_the_public_api_is_where_users_import_it():
     from walker_ros.ros_env import RosWalkerEnv
     from walker_ros.testing import ros, walker_sim
