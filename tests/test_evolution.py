@@ -17,8 +17,8 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout
-from walker_ros.learning.collection import EnvSpec
-from walker_ros.learning.evolution import (
+from walker_ros.learning.common.collection import EnvSpec
+from walker_ros.learning.evolution.evolution import (
     Evolution,
     EvolutionConfig,
     EvolvedPolicy,
@@ -26,7 +26,7 @@ from walker_ros.learning.evolution import (
     centred_ranks,
     play,
 )
-from walker_ros.learning.training import train_evolution
+from walker_ros.learning.evolution.training import train_evolution
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
 

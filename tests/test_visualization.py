@@ -239,7 +239,7 @@ EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
 
 
 def write_run(folder, episodes=45, evals=3, torn_last_line=False):
-    """Small CSVs in the format walker_ros.learning.training writes."""
+    """Small CSVs in the format the training loops write (walker_ros.learning.common.logs)."""
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(0)
     with (folder / "episodes.csv").open("w", newline="") as f:
@@ -265,10 +265,10 @@ def write_run(folder, episodes=45, evals=3, torn_last_line=False):
 
 
 def test_training_writes_the_columns_the_plot_reads():
-    from walker_ros.learning import training  # imports torch: only the constants are checked
+    from walker_ros.learning.common import logs
 
-    assert training.EPISODE_FIELDS == EPISODE_FIELDS
-    assert training.EVAL_FIELDS == EVAL_FIELDS
+    assert logs.EPISODE_FIELDS == EPISODE_FIELDS
+    assert logs.EVAL_FIELDS == EVAL_FIELDS
 
 
 @pytest.mark.parametrize("extra", [[], ["--x", "steps", "--window", "5", "--every", "5"]])
@@ -307,8 +307,8 @@ def test_plot_without_evaluations_draws_the_training_curve(tmp_path):
 
 
 def test_plot_draws_a_genetic_algorithms_generations(tmp_path, capsys):
-    from walker_ros.learning.evolution import EvolutionConfig
-    from walker_ros.learning.training import train_evolution
+    from walker_ros.learning.evolution.evolution import EvolutionConfig
+    from walker_ros.learning.evolution.training import train_evolution
 
     config = EvolutionConfig(population=4, elite=2, generations=3, hidden=(8,), stall_steps=20,
                              eval_interval=2, eval_episodes=1)  # fmt: skip

@@ -3,7 +3,7 @@ Branching Architectures for Deep Reinforcement Learning", 2018), so 4 joints x `
 stand for bins^4 joint actions. A shared trunk, a dueling head per branch (a state value plus
 each bin's advantage), double-Q targets averaged over the branches, epsilon-greedy per joint.
 
-Its loop is walker_ros.learning.training.train_dqn. No ROS.
+Its loop is training.py beside it (train_dqn). No ROS.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.td3 import load_tensors, training_record
+from walker_ros.learning.common.checkpoints import load_tensors, training_record
 
 FORMAT = "walker_ros.dqn/1"  # the policy file's kind, checked on load
 
