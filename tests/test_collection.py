@@ -13,7 +13,7 @@ from torch.nn import functional as F
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
-from walker_ros.learning.common.checkpoints import load_tensors, training_record
+from walker_ros.learning.common.checkpoints import load_tensors, save_tensors, training_record
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.hardware import choose_precision
 from walker_ros.learning.td3.td3 import TD3, NumpyActor, TD3Config
@@ -61,13 +61,11 @@ def test_a_stopped_and_resumed_worker_run_holds_every_transition_once(tmp_path):
 def test_a_resumed_run_counts_its_wall_time_on_from_the_earlier_process(tmp_path):
     ended = []
     train(tmp_path, 1_000, should_stop=lambda: len(ended) >= 2, on_episode=ended.append)
-    log = tmp_path / "episodes.csv"
+    log, checkpoint = tmp_path / "episodes.csv", tmp_path / "checkpoint.pt"
     rows = list(csv.DictReader(log.open()))
-    rows[-1]["wall_s"] = "3600.0"  # as if the first process had trained for an hour
-    with log.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    state = load_tensors(checkpoint)
+    assert state["wall_s"] >= float(rows[-1]["wall_s"])  # the stop came after the last row
+    save_tensors(state | {"wall_s": 3600.0}, checkpoint)  # as if it had trained for an hour
     train(tmp_path, 1_000, snapshot_interval=1_000)
     resumed = list(csv.DictReader(log.open()))[len(rows) :]
     assert resumed and all(float(r["wall_s"]) >= 3600.0 for r in resumed)

@@ -35,8 +35,11 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def logged_wall_s(log: Path) -> float:
-    """The wall_s of a run's log at its last row (0 for a new run): wall time counts on from
-    the run's earlier processes, the whole run's training time."""
+def wall_s_before(checkpoint: dict | None, log: Path) -> float:
+    """The training time a run's earlier processes spent up to its checkpoint (0 for a new
+    run): wall time counts on across processes. From the checkpoint, which a stop writes after
+    the log's last row; a checkpoint from before it kept wall_s: the log's last row."""
+    if checkpoint is not None and "wall_s" in checkpoint:
+        return float(checkpoint["wall_s"])
     rows = read_csv(log)
     return float(rows[-1]["wall_s"]) if rows else 0.0

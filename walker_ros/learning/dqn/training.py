@@ -20,8 +20,8 @@ from walker_ros.learning.common.logs import (
     EPISODE_FIELDS,
     EVAL_FIELDS,
     CsvLog,
-    logged_wall_s,
     read_csv,
+    wall_s_before,
 )
 from walker_ros.learning.dqn.dqn import DQN, DQNConfig, GreedyPolicy
 from walker_ros.robot.walker_env import FALL_REWARD
@@ -53,7 +53,7 @@ def train_dqn(
     env = spec()
     agent = DQN(env.observation_space.shape[0], env.action_space.shape[0], config, seed)
     step = episode = 0
-    checkpoint = out / "checkpoint.pt"
+    checkpoint, state = out / "checkpoint.pt", None
     if checkpoint.exists():
         state = load_tensors(checkpoint)
         try:
@@ -63,16 +63,15 @@ def train_dqn(
         step, episode = int(state["step"]), int(state["episode"])
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
     (out / "config.json").write_text(json.dumps({"dqn": dataclasses.asdict(config)}, indent=2))
-    wall_before = logged_wall_s(out / "episodes.csv")
+    wall_before = wall_s_before(state, out / "episodes.csv")
     episodes_log = CsvLog(out / "episodes.csv", DQN_EPISODE_FIELDS)
     evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
     start, start_step = time.perf_counter(), step
 
     def save_checkpoint() -> None:
-        save_tensors(
-            {"agent": agent.training_state(), "step": step, "episode": episode}, checkpoint
-        )
+        state = {"agent": agent.training_state(), "step": step, "episode": episode}
+        save_tensors(state | {"wall_s": wall_s()}, checkpoint)
 
     def wall_s() -> float:
         """The run's training time so far, across its processes."""

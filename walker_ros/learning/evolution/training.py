@@ -17,7 +17,7 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout, this_node
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.common.logs import CsvLog, logged_wall_s, read_csv
+from walker_ros.learning.common.logs import CsvLog, read_csv, wall_s_before
 from walker_ros.learning.evolution.evolution import (
     Evolution,
     EvolutionConfig,
@@ -85,7 +85,7 @@ def train_evolution(
     generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS)
     evals_log = CsvLog(out / "evals.csv", GENERATION_EVAL_FIELDS)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
-    wall_before = logged_wall_s(out / "generations.csv")
+    wall_before = wall_s_before(None, out / "generations.csv")  # a row per checkpoint
     spec = EnvSpec(config.hardcore, dict(config.conditions))
     # Evaluations run the conditions as they end: a terrain_difficulty at nominal.
     spans = {n: v for n, v in config.conditions.items() if n not in EASING_CONDITIONS}

@@ -33,8 +33,8 @@ from walker_ros.learning.common.logs import (
     EPISODE_FIELDS,
     EVAL_FIELDS,
     CsvLog,
-    logged_wall_s,
     read_csv,
+    wall_s_before,
 )
 from walker_ros.learning.common.worker import Worker
 from walker_ros.learning.td3.td3 import TD3, TD3Config, deployed, numpy_actor
@@ -280,7 +280,6 @@ class _TD3Run:
         self.evals_log = CsvLog(self.out / "evals.csv", EVAL_FIELDS)
         evals = read_csv(self.out / "evals.csv")
         self.best_mean = max((float(r["mean"]) for r in evals), default=-np.inf)
-        self.wall_before = logged_wall_s(self.out / "episodes.csv")
         self.start_time, self.start_step = time.perf_counter(), self.step
         exploration = Exploration(
             self.agent.act_dim,
@@ -320,8 +319,10 @@ class _TD3Run:
                 raise ModelError(f"{self.checkpoint}: {err}") from None
             step, episode = int(state["step"]), int(state["episode"])
             done = int(state.get("updates_done", max(0, step - agent.config.learning_starts)))
+            self.wall_before = wall_s_before(state, self.out / "episodes.csv")
             self.log(f"resumed from {self.checkpoint} at step {step}, episode {episode}")
             return step, episode, done
+        self.wall_before = wall_s_before(None, self.out / "episodes.csv")
         if cfg.init_policy:
             agent.start_from(TD3.load_policy(cfg.init_policy), cfg.init_policy)
             self.log(f"actor starts from {cfg.init_policy}")
@@ -512,7 +513,8 @@ class _TD3Run:
     def _save_checkpoint(self) -> None:
         # Between chunks; an episode in progress is not replayed on resume.
         state = {"agent": self.agent.training_state(), "step": self.step, "episode": self.episode}
-        save_tensors({**state, "updates_done": self.updates_done}, self.checkpoint)
+        state |= {"updates_done": self.updates_done, "wall_s": self._wall_s()}
+        save_tensors(state, self.checkpoint)
 
     def close(self) -> None:
         self.collector.close()
