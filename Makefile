@@ -55,9 +55,12 @@ test-under-load: $(STAMP)
 	done
 
 # Every executable started and stopped 100 times, the signal at a random moment (a few minutes
-# each); prints each one's exit times. `make test` runs 10 stops each.
+# each), and 50 runs of each kind of double stop and of recorded runs in a row; prints each
+# one's exit times. `make test` runs 10 stops each and 6 of the others.
 stress-stops: $(STAMP)
 	WALKER_ROS_STOPS=100 $(BIN)/python -m pytest -q -s tests/test_signals.py -k stops_within
+	WALKER_ROS_REPEATS=50 $(BIN)/python -m pytest -q tests/test_stops_keep_data.py \
+		tests/test_complete_runs.py
 
 # Every bench in bench/, one after the other (about 35 minutes on 2 cores): the table of
 # figures, the CPU named, in runs/bench_report/table.md.

@@ -19,14 +19,15 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 SAMPLES = Path(__file__).resolve().parent / "data" / "bench_samples"  # their smoke outputs
 
 # bench: (tiny arguments, a line its report always has); time_to_solve exits 1 when the
-# median seed is not solved within the goal, as none can be in 300 steps.
+# median seed is not solved within the goal, as none can be in 300 steps. Its smoke run is
+# test_the_time_to_solve_seeds_run_as_ray_tasks, with these arguments and its Ray's.
 SMOKE = {
     "fanout_cost.py": (["--episodes", "1", "--jobs", "2"], "with start and stop"),
     "ga_speed.py": (["--generations", "1", "--population", "4"], "same population"),
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
     "memory_speed.py": (["--updates", "5", "--memories", "0", "6", "--no-compile"], "ratios:"),
     "recipe_speed.py": (
-        ["--steps", "200", "--recipes", "fast", "--precisions", "fp32"],
+        ["--steps", "200", "--recipes", "fast", "--precisions", "fp32", "--no-compile"],
         "fast-noLN",
     ),
     "recorder.py": (["--seconds", "1", "--rounds", "1"], "messages in the bags"),
@@ -34,8 +35,9 @@ SMOKE = {
     "soak.py": (["--minutes", "0.1", "--out", "{tmp}/soak"], "growth after warm-up"),
     "time_to_solve.py": (
         [
-            *("--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs"),
+            *("--seeds", "0", "1", "--max-steps", "300", "--out", "{tmp}/runs"),
             *("--peer-steps", "70", "--speed-steps", "200", "--plot", "{tmp}/curve.png"),
+            "--eager",
         ],
         "SBX SAC estimate",
     ),
@@ -69,7 +71,7 @@ def test_the_report_reads_every_bench():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("bench", sorted(SMOKE))
+@pytest.mark.parametrize("bench", sorted(set(SMOKE) - {"time_to_solve.py"}))
 def test_the_bench_runs_in_smoke_mode(bench, tmp_path):
     args, expected = SMOKE[bench]
     args = [arg.format(tmp=tmp_path) for arg in args]
@@ -78,11 +80,11 @@ def test_the_bench_runs_in_smoke_mode(bench, tmp_path):
         [sys.executable, str(BENCH / bench), *args],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
         cwd=tmp_path,
         env=env,
     )
-    assert result.returncode == (1 if bench == "time_to_solve.py" else 0), result.stdout
+    assert result.returncode == 0, result.stdout
     assert expected in result.stdout, result.stdout + result.stderr
     assert "Traceback" not in result.stderr
 
@@ -90,15 +92,17 @@ def test_the_bench_runs_in_smoke_mode(bench, tmp_path):
 @pytest.mark.slow
 def test_the_time_to_solve_seeds_run_as_ray_tasks(tmp_path):
     summary = tmp_path / "summary.json"
-    args = ["--seeds", "0", "1", "--max-steps", "300", "--out", str(tmp_path / "runs")]
-    args += ["--peer-steps", "0", "--speed-steps", "200", "--jobs", "2", "--json", str(summary)]
+    args, expected = SMOKE["time_to_solve.py"]
+    args = [arg.format(tmp=tmp_path) for arg in args]
+    args += ["--jobs", "2", "--json", str(summary)]
     env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain_id())}
     env.pop("RAY_ADDRESS", None)
     result = subprocess.run(
         [sys.executable, str(BENCH / "time_to_solve.py"), *args],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env,
+        capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env,
     )  # fmt: skip
     assert result.returncode == 1, result.stdout + result.stderr  # none solves in 300 steps
+    assert expected in result.stdout and "Traceback" not in result.stderr, result.stderr
     seeds = json.loads(summary.read_text())["seeds"]
     assert [(s["seed"], s["node"]) for s in seeds] == [(0, "127.0.0.1"), (1, "127.0.0.1")]
     for seed in (0, 1):

@@ -1,9 +1,11 @@
 """Bags complete from step 1: `wait_for_subscribers` holds the sim's first observation until the
 named nodes (a recorder) match every per-step topic, and a policy's first command until they
-match the commands; in one process and across processes."""
+match the commands; in one process and across processes. WALKER_ROS_REPEATS sets the recorded
+runs in a row (6 here; `make stress-stops`: 50)."""
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from pathlib import Path
@@ -20,7 +22,7 @@ from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.testing import next_domain_id
 
-RUNS, STEPS = 20, 300
+RUNS, STEPS = int(os.environ.get("WALKER_ROS_REPEATS", "6")), 300
 
 
 def test_node_names_resolve_like_topic_names(ros):
@@ -124,7 +126,7 @@ def record_a_run(run_dir: Path) -> tuple[int, str]:
 
 
 @pytest.mark.slow
-def test_twenty_runs_in_a_row_are_recorded_from_the_first_step(tmp_path):
+def test_runs_in_a_row_are_recorded_from_the_first_step(tmp_path):
     """Every step from step 1 and every command: in lockstep the answer to step k makes step
     k + 1 (the answer to the last, episode over, may still be on its way at the stop)."""
     for run in range(RUNS):

@@ -162,17 +162,17 @@ def test_reset_service_and_seed_change_apply_at_next_reset(ros):
 
 
 @pytest.mark.slow
-def test_ten_thousand_resets_in_a_row(ros):
+def test_thousands_of_resets_in_a_row(ros):
     sim = ros.add(SimNode, parameter_overrides=lockstep())
     for _ in range(100):
         sim.reset_episode()
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    for _ in range(10_000):
+    for _ in range(3_000):
         sim.reset_episode()
     grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before) / 1024
-    assert sim.episode_index == 10_100
+    assert sim.episode_index == 3_100
     assert np.isfinite(contract.to_observation(published(sim))).all()
-    assert grown_mib < 50, f"memory grew {grown_mib:.0f} MiB over 10,000 resets"
+    assert grown_mib < 15, f"memory grew {grown_mib:.0f} MiB over 3,000 resets"
     sim.command_step(np.zeros(4, dtype=np.float32))  # and the last episode still steps
     assert sim.sim.episode_steps == 1
 

@@ -1,10 +1,12 @@
 """Stops that keep the data, whoever sends the signals: a launch without a tty (a script, CI,
 systemd, `docker run`) signals the process group and every child again, so each node gets
 two signals a few ms apart. The recorder's bag stays complete and the trainer writes its
-checkpoint every time; a trainer whose sims stopped first still ends with its checkpoint."""
+checkpoint every time; a trainer whose sims stopped first still ends with its checkpoint.
+WALKER_ROS_REPEATS sets the stops of each kind (6 here; `make stress-stops`: 50)."""
 
 from __future__ import annotations
 
+import os
 import random
 import signal
 import time
@@ -21,7 +23,7 @@ from walker_ros.learning.common.checkpoints import load_tensors
 from walker_ros.testing import next_domain_id
 
 pytestmark = pytest.mark.slow
-REPEATS = 20
+REPEATS = int(os.environ.get("WALKER_ROS_REPEATS", "6"))
 SIM_LEFT_DEADLINE = 5.0  # s from the sims' exit to the trainer's, not counting CPU waits
 
 
