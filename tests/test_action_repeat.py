@@ -11,7 +11,7 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros, sensed
 from walker_ros.learning.common.checkpoints import load_tensors, training_record
 from walker_ros.learning.common.collection import Collector, EnvSpec, Exploration
-from walker_ros.learning.td3.td3 import TD3, NumpyActor, TD3Config
+from walker_ros.learning.td3.td3 import TD3, TD3Config, numpy_actor
 from walker_ros.learning.td3.training import TrainConfig, train_td3
 from walker_ros.robot.action_repeat import ActionRepeat, RepeatAct, repeat_of
 from walker_ros.robot.perturbations import Conditions, PerturbedWalker
@@ -145,7 +145,7 @@ def test_the_trained_file_decides_as_it_was_trained(repeat_model):
     act = load_act("td3", repeat_model)
     assert isinstance(act, RepeatAct) and act.repeat == 3
     # The oracle: decide on every third step's observation as sensed, hold it for three.
-    actor, sim = NumpyActor(agent.actor), PerturbedWalker()
+    actor, sim = numpy_actor(agent.actor), PerturbedWalker()
     returns, lengths, step = [], [], sim.reset(seed=5)
     for _ in range(2):  # evaluate's rule: reset(seed) once, then plain resets
         total = 0.0

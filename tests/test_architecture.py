@@ -15,7 +15,12 @@ PACKAGE = Path(walker_ros.__file__).parent
 FORBIDDEN = {
     "walker_ros.robot": ("walker_ros.learning", "walker_ros.deployment", "walker_ros.nodes"),
     "walker_ros.learning": ("walker_ros.nodes", "walker_ros.testing", "walker_ros.cli", "rclpy"),
-    "walker_ros.deployment": ("walker_ros.nodes", "walker_ros.testing", "walker_ros.cli"),
+    "walker_ros.deployment": (
+        "walker_ros.nodes",
+        "walker_ros.testing",
+        "walker_ros.cli",
+        "walker_ros.learning",  # learning builds its deployed acts from deployment, not back
+    ),
     "walker_ros.bags": ("walker_ros.nodes", "walker_ros.learning", "walker_ros.testing"),
 }
 
@@ -73,6 +78,39 @@ def test_each_layer_leaves_the_ones_above_it_alone():
                     if i.split(".")[0] in forbidden or i.startswith(forbidden)
                 }
                 assert not bad, f"{module} imports {sorted(bad)}"
+
+
+def top_level_imports(path: Path) -> set[str]:
+    """The modules `path` imports when it is imported (not inside a function or class)."""
+    found = set()
+    for node in ast.parse(path.read_text()).body:
+        for child in ast.walk(node) if not isinstance(node, ast.FunctionDef | ast.ClassDef) else ():
+            if isinstance(child, ast.ImportFrom) and child.module:
+                found.add(child.module)
+            elif isinstance(child, ast.Import):
+                found |= {alias.name for alias in child.names}
+    return found
+
+
+def test_the_policy_nodes_reach_neither_learning_nor_torch():
+    """What a policy node imports, at its top or inside a function, stays out of learning/,
+    and none of it imports torch on import: only a `.pt` given as the model loads torch
+    (deployment.torch_files, inside the function that reads one)."""
+    graph, paths = import_graph(), {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    reached, todo = set(), ["walker_ros.nodes.policy"]
+    while todo:
+        module = todo.pop()
+        if module not in reached:
+            reached.add(module)
+            todo += [dep for dep in graph[module] if dep in paths]
+            todo += [p for p in paths if p != module and module.startswith(p + ".")]
+    assert not {m for m in reached if m.startswith("walker_ros.learning")}, sorted(reached)
+    assert "walker_ros.deployment.torch_files" in reached  # a .pt still loads
+    for module in sorted(reached):
+        torch = {i for i in top_level_imports(paths[module]) if i.split(".")[0] == "torch"}
+        assert not torch, f"{module} imports {sorted(torch)} on import"
+    lazy = {m for m in reached if any(i.split(".")[0] == "torch" for i in imports(paths[m]))}
+    assert lazy == {"walker_ros.deployment.torch_files"}
 
 
 def test_a_learner_leaves_the_other_learners_alone():

@@ -16,7 +16,7 @@ from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.common.checkpoints import load_tensors, save_tensors, training_record
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.hardware import choose_precision
-from walker_ros.learning.td3.td3 import TD3, NumpyActor, TD3Config
+from walker_ros.learning.td3.td3 import TD3, TD3Config, numpy_actor
 from walker_ros.learning.td3.training import TrainConfig, train_td3
 
 TINY = TD3Config(hidden=(16, 16), batch_size=16, learning_starts=200)
@@ -117,7 +117,7 @@ def test_a_run_starts_from_a_policy_file_and_its_critics_learn_it_first(tmp_path
         for mine, theirs in zip(net.parameters(), initial.actor.parameters()):
             assert torch.equal(mine, theirs)
     # No random first steps: every action is the starting actor's (noise 0 here).
-    act = NumpyActor(initial.actor)
+    act = numpy_actor(initial.actor)
     for obs, action in zip(warming.buffer.obs[:600].numpy(), warming.buffer.actions[:600].numpy()):
         np.testing.assert_array_equal(action, act(obs))
 

@@ -11,7 +11,7 @@ import yaml
 from rclpy.parameter import Parameter
 
 from walker_ros.contract import ACT_DIM, OBS_DIM
-from walker_ros.deployment.models import model_path
+from walker_ros.deployment.models import torch_model_path
 from walker_ros.learning.td3.td3 import TD3
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.nodes.sim import SimNode
@@ -86,7 +86,7 @@ def test_the_robust_recipe_file_starts_the_trainer_as_the_shipped_model_trained(
     assert trainer.curriculum_steps == record["train"]["curriculum_steps"]
     spans = {name: str(span) for name, span in trainer.conditions.spans.items()}
     assert spans == record["train"]["conditions"]
-    shipped = TD3.load_policy(model_path("td3", "robust"))
+    shipped = TD3.load_policy(torch_model_path("td3", "robust"))
     assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
     assert [shipped.actor.fc1.out_features, shipped.actor.fc2.out_features] == trainer.hidden
 
@@ -105,8 +105,8 @@ def test_the_hardcore_recipe_file_starts_the_trainer_as_its_recorded_run(params_
     assert (trainer.total_steps, trainer.seed) == (train["total_steps"], train["seed"])
     intervals = ("checkpoint_interval", "snapshot_interval", "eval_interval", "eval_episodes")
     assert all(getattr(trainer, name) == train[name] for name in intervals)
-    assert model_path("td3", trainer.init_policy).name == Path(train["init_policy"]).name
-    shipped = TD3.load_policy(model_path("td3", trainer.init_policy))
+    assert torch_model_path("td3", trainer.init_policy).name == Path(train["init_policy"]).name
+    shipped = TD3.load_policy(torch_model_path("td3", trainer.init_policy))
     assert shipped.obs_dim == OBS_DIM + ACT_DIM * trainer.command_history
 
 

@@ -12,12 +12,13 @@ import torch
 from rclpy.parameter import Parameter
 
 from walker_ros.deployment.models import model_path
+from walker_ros.deployment.numpy_policies import GreedyPolicy, training_record
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
 from walker_ros.learning.common.checkpoints import save_tensors
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.dqn.dqn import DQN, BranchingQ, DQNConfig, GreedyPolicy
+from walker_ros.learning.dqn.dqn import DQN, BranchingQ, DQNConfig
 from walker_ros.learning.dqn.training import train_dqn
 from walker_ros.learning.evolution.evolution import Evolution, EvolutionConfig, EvolvedPolicy
 from walker_ros.nodes.trainer import TrainerNode
@@ -79,10 +80,14 @@ def test_a_stopped_run_resumes_its_steps_buffer_and_logs(tmp_path):
     with (tmp_path / "episodes.csv").open() as f:
         episodes = [int(r["episode"]) for r in csv.DictReader(f)]
     assert episodes == list(range(len(episodes)))
-    assert GreedyPolicy.record(tmp_path / "final.pt")["step"] == 600
+    assert training_record(tmp_path / "final.pt")["step"] == 600
     snapshots = sorted(p.name for p in (tmp_path / "snapshots").iterdir())
-    assert snapshots == ["dqn_0000250.pt", "dqn_0000500.pt"]
-    assert load_act("dqn", tmp_path / "snapshots" / "dqn_0000500.pt")(np.zeros(24)).shape == (4,)
+    assert snapshots == [f"dqn_{n:07d}.{kind}" for n in (250, 500) for kind in ("npz", "pt")]
+    obs = np.random.default_rng(0).normal(size=(50, 24)).astype(np.float32)
+    for path in (tmp_path / "final.pt", tmp_path / "snapshots" / "dqn_0000500.pt"):
+        from_pt, from_npz = load_act("dqn", path), load_act("dqn", path.with_suffix(".npz"))
+        np.testing.assert_array_equal([from_npz(o) for o in obs], [from_pt(o) for o in obs])
+        assert training_record(path.with_suffix(".npz")) == training_record(path)
 
 
 def test_a_checkpoint_of_other_settings_is_one_error(tmp_path):

@@ -13,8 +13,8 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate, evaluate_through_ros
 from walker_ros.learning.common.checkpoints import load_tensors
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.td3.lstm import NumpyMemoryActor
 from walker_ros.learning.td3.td3 import TD3, TD3Config
+from walker_ros.learning.td3.td3 import numpy_actor as deployed_actor
 from walker_ros.learning.td3.training import TrainConfig, train_td3
 from walker_ros.nodes.spin import StartupError
 from walker_ros.nodes.trainer import TrainerNode
@@ -38,7 +38,7 @@ def test_the_numpy_actor_is_the_torch_actor():
     inputs = torch.randn(20, agent.obs_dim)
     with torch.no_grad():
         expected = agent.actor(inputs).numpy()
-    numpy_actor = NumpyMemoryActor(agent.actor)
+    numpy_actor = deployed_actor(agent.actor)
     got = np.array([numpy_actor(x) for x in inputs.numpy()])
     np.testing.assert_allclose(got, expected, atol=1e-5)
 

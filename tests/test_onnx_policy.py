@@ -13,7 +13,7 @@ from recipes import run_recipe
 from torch import nn
 
 from walker_ros import cli
-from walker_ros.deployment.models import model_path
+from walker_ros.deployment.models import torch_model_path
 from walker_ros.deployment.onnx_policy import OnnxActor, load_onnx
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
@@ -39,7 +39,7 @@ def test_exported_td3_acts_as_the_torch_actor_and_runs_through_ros_as_in_process
         return onnx_act(obs)
 
     through_ros = ros.run_episodes(recording, 2, ros.add_sim(seed=5), timeout=120)
-    torch_actor = TD3.load_policy(model_path("td3", "nominal")).actor.eval()
+    torch_actor = TD3.load_policy(torch_model_path("td3", "nominal")).actor.eval()
     with torch.no_grad():
         expected = torch_actor(torch.as_tensor(np.array(seen))).numpy()
     np.testing.assert_allclose(np.array([onnx_act(o) for o in seen]), expected, atol=1e-5)

@@ -113,7 +113,7 @@ def test_td3_runs_the_robust_model_unless_told_otherwise(ros):
     from walker_ros.nodes.policy import policy_act
 
     default = ros.add(PolicyNode, "td3_policy", policy_act("td3"))
-    assert Path(default.get_parameter("model").value).name == "td3_robust.pt"
+    assert Path(default.get_parameter("model").value).name == "td3_robust.npz"
     nominal = [Parameter("model", value="nominal")]
     chosen = ros.add(PolicyNode, "nominal_policy", policy_act("td3"), parameter_overrides=nominal)
     assert chosen.get_parameter("model").value == "nominal"

@@ -12,7 +12,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import contract
-from walker_ros.deployment.models import model_path
+from walker_ros.deployment.models import torch_model_path
 from walker_ros.learning.common.checkpoints import load_tensors, training_record
 from walker_ros.learning.tabular.tabular import MonteCarlo, QLearning
 from walker_ros.learning.tabular.training import train_tabular
@@ -340,7 +340,7 @@ def test_a_run_can_start_from_the_shipped_robust_actor(ros, tmp_path):
         anchor=0.4,
     )
     ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
-    shipped = TD3.load_policy(model_path("td3", "robust")).actor.state_dict()
+    shipped = TD3.load_policy(torch_model_path("td3", "robust")).actor.state_dict()
     final = load_tensors(out / "final.pt")
     assert all(torch.equal(final["actor"][name], shipped[name]) for name in shipped)
     assert json.loads(final["config"])["anchor"] == 0.4
@@ -367,10 +367,10 @@ def test_n_step_targets_reach_the_learner(ros, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("shipped", ["nominal", "robust"])
 def test_the_numpy_actor_acts_as_the_torch_one(shipped):
-    from walker_ros.learning.td3.td3 import NumpyActor
+    from walker_ros.learning.td3.td3 import numpy_actor
 
-    agent = TD3.load_policy(model_path("td3", shipped))
-    fast = NumpyActor(agent.actor)
+    agent = TD3.load_policy(torch_model_path("td3", shipped))
+    fast = numpy_actor(agent.actor)
     rng = np.random.default_rng(0)
     for obs in rng.normal(size=(100, agent.obs_dim)).astype(np.float32):
         np.testing.assert_allclose(fast(obs), agent.predict(obs), atol=1e-4)

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
+from walker_ros.learning.common.checkpoints import load_tensors, save_policy
 
 SNAPSHOT = re.compile(r"(?P<kind>actor|target)_(?P<step>\d+)\.pt")
 SHAPE_KEYS = ("format", "obs_dim", "act_dim")
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no {args.kind} snapshots in range in {args.snapshots}", file=sys.stderr)
         return 2
     try:
-        save_tensors(average(paths), args.out)
+        save_policy(average(paths), args.out)  # with its .npz
     except ModelError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

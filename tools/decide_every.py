@@ -14,7 +14,7 @@ import json
 import sys
 
 from walker_ros.errors import ModelError
-from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
+from walker_ros.learning.common.checkpoints import load_tensors, save_policy
 from walker_ros.learning.td3.td3 import TD3
 
 
@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ModelError(f"decide_every must be 0 or more, got {args.every}")
             state = load_tensors(args.model)
             state["config"] = json.dumps(json.loads(state["config"]) | {"decide_every": args.every})
-            save_tensors(state, args.model)
+            save_policy(state, args.model)  # with its .npz
             config = dataclasses.replace(config, decide_every=args.every)
     except ModelError as err:
         print(f"error: {err}", file=sys.stderr)

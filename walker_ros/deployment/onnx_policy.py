@@ -1,4 +1,4 @@
-"""Policies as ONNX files: export the TD3 actor, run any actor with onnxruntime. No ROS.
+"""Policies as ONNX files: run any actor with onnxruntime (export.py writes TD3's). No ROS.
 
 The contract: one float32 input of shape [batch, 24 + 4k] (the observation, then the last k
 commands, newest first: `command_history`) and a float32 output of shape [batch, 4], the
@@ -12,8 +12,6 @@ file: ONNX is a protobuf graph, nothing is unpickled.
 
 from __future__ import annotations
 
-import logging
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -86,37 +84,3 @@ def load_onnx(path: str | Path) -> Act:
         return np.clip(actor(x), -1.0, 1.0)
 
     return deployed_act(act, actor.history_length, actor.action_repeat)
-
-
-def export_td3(model: str | Path, out: str | Path) -> Path:
-    """Write the actor of a walker_ros TD3 model file as ONNX (`obs` -> `action`)."""
-    import onnx
-    import torch
-
-    from walker_ros.learning.td3.td3 import TD3
-
-    agent = TD3.load_policy(model)
-    if agent.config.memory:
-        raise ModelError(f"{model}: a TD3 with memory has no ONNX form here: run lstm_policy")
-    actor = agent.actor.eval()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    example = torch.zeros(1, actor.fc1.in_features)
-    logging.getLogger("torch.onnx").setLevel(logging.ERROR)  # "torchvision is not installed"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # torch.export's own deprecations
-        torch.onnx.export(
-            actor,
-            (example,),
-            str(out),
-            input_names=[INPUT_NAME],
-            output_names=[OUTPUT_NAME],
-            dynamic_shapes=({0: torch.export.Dim("batch")},),
-            verbose=False,
-        )
-    if agent.config.deployed_repeat > 1:
-        graph = onnx.load(out)
-        entry = graph.metadata_props.add()
-        entry.key, entry.value = REPEAT_KEY, str(agent.config.deployed_repeat)
-        onnx.save(graph, out)
-    return out

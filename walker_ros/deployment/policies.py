@@ -1,5 +1,6 @@
-"""Every learner's deployed form, `act(obs) -> action`, loaded by name. No ROS: the policy
-nodes and the evaluation both come here, so they run the very same function."""
+"""Every learner's deployed form, `act(obs) -> action`, loaded by name. No ROS and no torch:
+the policy nodes and the evaluation both come here, so they run the very same function, in
+numpy (onnxruntime for a `.onnx`); only a torch `.pt` given as the model imports torch."""
 
 from __future__ import annotations
 
@@ -8,7 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from walker_ros.contract import Act
+from walker_ros.deployment.evolved import EvolvedPolicy
 from walker_ros.deployment.models import model_path
+from walker_ros.deployment.numpy_policies import load_deployed
+from walker_ros.deployment.tabular import MONTE_CARLO_FORMAT, QLEARNING_FORMAT, load_tabular
 from walker_ros.errors import ModelError
 
 POLICIES = ("td3", "lstm", "qlearning", "mc", "ga", "dqn", "random", "onnx")
@@ -39,31 +43,8 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
             raise ModelError("the onnx policy needs a model file (--model / -p model:=F.onnx)")
         return load_onnx(model)
     path = model_path(policy, model)
-    if policy in ("td3", "lstm"):
-        import torch
-
-        from walker_ros.learning.td3.td3 import TD3, deployed
-
-        torch.set_num_threads(1)
-        agent = TD3.load_policy(path)
-        if policy == "td3" and agent.config.memory:
-            raise ModelError(f"{path}: a TD3 with memory: run it with lstm_policy (--policy lstm)")
-        if policy == "lstm" and not agent.config.memory:
-            raise ModelError(f"{path}: a TD3 without memory: run it with td3_policy (--policy td3)")
-        try:
-            return deployed(agent)
-        except ModelError as err:
-            raise ModelError(f"{path}: {err}") from None
-    if policy == "dqn":
-        from walker_ros.learning.dqn.dqn import GreedyPolicy
-
-        return GreedyPolicy.load(path)
+    if policy in ("td3", "lstm", "dqn"):  # numpy alone for a .npz; a .pt imports torch
+        return load_deployed(policy, path).act()
     if policy == "ga":
-        from walker_ros.learning.evolution.evolution import EvolvedPolicy
-
         return EvolvedPolicy.load(path)
-    from walker_ros.learning.tabular.tabular import MonteCarlo, QLearning
-
-    if policy == "qlearning":
-        return QLearning.load(path).act
-    return MonteCarlo.load(path).act
+    return load_tabular(path, QLEARNING_FORMAT if policy == "qlearning" else MONTE_CARLO_FORMAT)

@@ -16,19 +16,18 @@ import sys
 from pathlib import Path
 
 from walker_ros.cli.plot import PlotError, plot, read_run
+from walker_ros.deployment.evolved import EvolvedPolicy
 from walker_ros.deployment.models import model_path
+from walker_ros.deployment.numpy_policies import training_record
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
-from walker_ros.learning.common.checkpoints import training_record
-from walker_ros.learning.dqn.dqn import GreedyPolicy
-from walker_ros.learning.evolution.evolution import EvolvedPolicy
 from walker_ros.learning.tabular.training import train_tabular
 from walker_ros.robot.walker_env import make_env
 
 # The learners the paper named as future work that walker_ros ships: row name, file record.
 FUTURE_WORK = {
     "ga": ("Genetic algorithm (shipped ga.npz)", EvolvedPolicy.record),
-    "dqn": ("DQN (shipped dqn.pt)", GreedyPolicy.record),
+    "dqn": ("DQN (shipped dqn.pt)", training_record),
     "lstm": ("TD3 with an LSTM (shipped lstm.pt)", training_record),
 }
 

@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from walker_ros import contract
-from walker_ros.deployment.models import model_path
+from walker_ros.deployment.models import model_path, torch_model_path
 from walker_ros.errors import ModelError
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.hardware import PRECISIONS, choose_device
@@ -430,7 +430,9 @@ class TrainerNode(Node):
             from walker_ros.learning.td3.training import TrainConfig, train_td3
 
         try:
-            init_policy = model_path(self.algorithm, self.init_policy) if self.init_policy else None
+            init_policy = (  # a shipped model's .pt: training reads torch files
+                torch_model_path(self.algorithm, self.init_policy) if self.init_policy else None
+            )
         except ModelError as err:  # neither a file nor a shipped name
             raise StartupError(str(err)) from None
         cfg = TrainConfig(
@@ -474,13 +476,8 @@ class TrainerNode(Node):
             train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)
         except ModelError as err:  # an unusable dataset or init_policy file
             raise StartupError(str(err)) from None
-        model = out / "model.pt"
         # The confirmed snapshot, else the best evaluated one, else the last.
-        for chosen in (out / "solved.pt", out / "best.pt", out / "final.pt"):
-            if chosen.exists():
-                shutil.copyfile(chosen, model)
-                break
-        return model
+        return _copy_policy(out, ("solved.pt", "best.pt", "final.pt"))
 
     def _train_ga(self, out: Path, stopped: Callable[[], bool]) -> Path:
         """Neuroevolution with its fitness fanned out (in process, a local Ray or a cluster);
@@ -536,12 +533,7 @@ class TrainerNode(Node):
             )
         except ModelError as err:  # an unusable checkpoint in `output`
             raise StartupError(str(err)) from None
-        model = out / "model.pt"
-        for chosen in (out / "best.pt", out / "final.pt"):
-            if chosen.exists():
-                shutil.copyfile(chosen, model)
-                break
-        return model
+        return _copy_policy(out, ("best.pt", "final.pt"))
 
     def _train_tabular(self, env, out: Path, stopped: Callable[[], bool]) -> Path:
         from walker_ros.learning.tabular.training import train_tabular
@@ -579,3 +571,17 @@ def train_until_done(node: TrainerNode, stopped: Callable[[], bool]) -> int:
 
 def main(args: list[str] | None = None) -> int:
     return run(TrainerNode, args, work=train_until_done)
+
+
+def _copy_policy(out: Path, names: tuple[str, ...]) -> Path:
+    """OUTPUT/model.pt: the first of `names` in `out` that exists, with the deployed .npz
+    beside it (OUTPUT/model.npz, what a policy node runs without torch)."""
+    model = out / "model.pt"
+    for name in names:
+        chosen = out / name
+        if chosen.exists():
+            shutil.copyfile(chosen, model)
+            if chosen.with_suffix(".npz").exists():
+                shutil.copyfile(chosen.with_suffix(".npz"), model.with_suffix(".npz"))
+            break
+    return model

@@ -1,4 +1,8 @@
-"""Trained models shipped in the package; each has a record in docs/models.md."""
+"""Trained models shipped in the package; each has a record in docs/models.md.
+
+The torch learners' models ship twice: the `.npz` a policy node runs with numpy alone (what
+SHIPPED names; walker_ros.deployment.numpy_policies) and the `.pt` it was written from, which
+training reads (a run's init_policy, fine-tuning: torch_model_path)."""
 
 from pathlib import Path
 
@@ -9,16 +13,16 @@ MODELS_DIR = Path(__file__).resolve().parent
 # every row of the robustness suite, nominal included (docs/models.md).
 SHIPPED = {
     "td3": {
-        "robust": "td3_robust.pt",
-        "nominal": "td3.pt",
-        "hardcore": "td3_hardcore.pt",
-        "late": "td3_late.pt",
+        "robust": "td3_robust.npz",
+        "nominal": "td3.npz",
+        "hardcore": "td3_hardcore.npz",
+        "late": "td3_late.npz",
     },
-    "lstm": {"nominal": "lstm.pt"},
+    "lstm": {"nominal": "lstm.npz"},
     "qlearning": {"nominal": "qlearning.npz"},
     "mc": {"nominal": "monte_carlo.npz"},
     "ga": {"nominal": "ga.npz"},
-    "dqn": {"nominal": "dqn.pt"},
+    "dqn": {"nominal": "dqn.npz"},
 }
 
 
@@ -45,4 +49,14 @@ def model_path(policy: str, model: str | Path | None = None) -> Path:
     if not path.exists():
         shipped = ", ".join(SHIPPED.get(policy, {})) or "none"
         raise ModelError(f"{model}: model file not found (shipped {policy} models: {shipped})")
+    return path
+
+
+def torch_model_path(policy: str, model: str | Path | None = None) -> Path:
+    """model_path, but for a shipped torch learner's model its `.pt` (what training reads:
+    init_policy, fine-tuning); a file named is itself."""
+    path = model_path(policy, model)
+    source = path.with_suffix(".pt")
+    if path.parent == MODELS_DIR and path.suffix == ".npz" and source.is_file():
+        return source
     return path

@@ -1,5 +1,6 @@
 """Torch files of policies and checkpoints: written atomically, read with weights_only (no
-code is unpickled), a ModelError for a file that is missing or not one."""
+code is unpickled, walker_ros.deployment.torch_files), a ModelError for a file that is missing
+or not one. A policy file comes with its deployed `.npz` beside it (save_policy)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ from pathlib import Path
 
 import torch
 
-from walker_ros.errors import ModelError
+from walker_ros.deployment.numpy_policies import training_record, write_deployed
+from walker_ros.deployment.torch_files import load_tensors
 
 
 def save_tensors(state: dict, path: str | Path) -> None:
@@ -19,20 +21,11 @@ def save_tensors(state: dict, path: str | Path) -> None:
     tmp.replace(path)
 
 
-def load_tensors(path: str | Path) -> dict:
-    """Load a torch file without unpickling code; ModelError when missing or corrupt."""
-    path = Path(path)
-    if not path.is_file():
-        raise ModelError(f"{path}: model file not found")
-    try:
-        state = torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as err:  # torch raises many types for a corrupt file
-        raise ModelError(f"{path}: cannot read model file ({type(err).__name__})") from None
-    if not isinstance(state, dict):
-        raise ModelError(f"{path}: not a walker_ros model file")
-    return state
+def save_policy(state: dict, path: str | Path) -> None:
+    """A policy's `.pt` (`state`: a learner's policy_state(), its record too) and the `.npz`
+    of the same name beside it, which a policy node runs with numpy alone."""
+    save_tensors(state, path)
+    write_deployed(state, path)
 
 
-def training_record(path: str | Path) -> dict:
-    """What a shipped policy file says of its training (env steps, wall_s), if anything."""
-    return dict(load_tensors(path).get("record", {}))
+__all__ = ["load_tensors", "save_policy", "save_tensors", "training_record"]

@@ -11,17 +11,16 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from walker_ros.deployment.numpy_policies import TORCH_FORMATS
 from walker_ros.errors import ModelError
-from walker_ros.learning.common.checkpoints import load_tensors, training_record
 
-FORMAT = "walker_ros.dqn/1"  # the policy file's kind, checked on load
+FORMAT = TORCH_FORMATS["dqn"]  # the policy file's kind, checked on load
 
 
 @dataclass
@@ -69,41 +68,6 @@ class BranchingQ(nn.Module):
         if self.value is None:
             return a
         return self.value(h).unsqueeze(-1) + a - a.mean(dim=-1, keepdim=True)
-
-
-class GreedyPolicy:
-    """The deployed act: each joint's best bin, in numpy for one observation at a time."""
-
-    def __init__(self, state: dict):
-        net = state["net"]
-        self.bins = np.linspace(-1.0, 1.0, int(state["bins"]), dtype=np.float32)
-        self.joints = int(state["joints"])
-        self.layers = [
-            (net[f"trunk.{i}.weight"].numpy().T.copy(), net[f"trunk.{i}.bias"].numpy().copy())
-            for i in (0, 2)
-        ]
-        self.advantage = (net["advantage.weight"].numpy().T.copy(), net["advantage.bias"].numpy())
-        # The value adds the same to every bin of a joint: the greedy bins need only advantages.
-
-    def bin_indices(self, obs: np.ndarray) -> np.ndarray:
-        h = np.asarray(obs, dtype=np.float32)
-        for weight, bias in self.layers:
-            h = np.maximum(h @ weight + bias, 0.0)
-        weight, bias = self.advantage
-        return (h @ weight + bias).reshape(self.joints, -1).argmax(axis=1)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.bins[self.bin_indices(obs)]
-
-    record = staticmethod(training_record)  # what the file says of its training (step, wall_s)
-
-    @classmethod
-    def load(cls, path: str | Path) -> GreedyPolicy:
-        """ModelError for a file that is not a DQN policy (another learner's included)."""
-        state = load_tensors(path)
-        if state.get("format") != FORMAT:
-            raise ModelError(f"{path}: not a walker_ros DQN policy")
-        return cls(state)
 
 
 class DQN:
@@ -166,7 +130,7 @@ class DQN:
         return loss.item()
 
     def policy_state(self) -> dict:
-        """What GreedyPolicy loads: the online net and the layout."""
+        """What the deployed act loads (numpy_policies.GreedyPolicy): the net and the layout."""
         net = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
         return {"format": FORMAT, "bins": self.config.bins, "joints": self.joints, "net": net}
 

@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from walker_ros.deployment.numpy_policies import GreedyPolicy
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
-from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
+from walker_ros.learning.common.checkpoints import load_tensors, save_policy, save_tensors
 from walker_ros.learning.common.collection import EnvSpec
 from walker_ros.learning.common.logs import (
     EPISODE_FIELDS,
@@ -23,7 +24,7 @@ from walker_ros.learning.common.logs import (
     read_csv,
     wall_s_before,
 )
-from walker_ros.learning.dqn.dqn import DQN, DQNConfig, GreedyPolicy
+from walker_ros.learning.dqn.dqn import DQN, DQNConfig
 from walker_ros.robot.walker_env import FALL_REWARD
 
 DQN_EPISODE_FIELDS = (*EPISODE_FIELDS, "loss")
@@ -77,8 +78,8 @@ def train_dqn(
         """The run's training time so far, across its processes."""
         return round(wall_before + time.perf_counter() - start, 1)
 
-    def save_policy(path: Path) -> None:
-        save_tensors(agent.policy_state() | {"record": {"step": step, "wall_s": wall_s()}}, path)
+    def save_policy_now(path: Path) -> None:  # with its deployed .npz
+        save_policy(agent.policy_state() | {"record": {"step": step, "wall_s": wall_s()}}, path)
 
     try:
         while step < total_steps and not should_stop():
@@ -111,9 +112,9 @@ def train_dqn(
                     log(f"step {step}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
                     if summary["mean"] > best_mean:
                         best_mean = summary["mean"]
-                        save_policy(out / "best.pt")
+                        save_policy_now(out / "best.pt")
                 if snapshot_interval and step % snapshot_interval == 0:
-                    save_policy(out / "snapshots" / f"dqn_{step:07d}.pt")
+                    save_policy_now(out / "snapshots" / f"dqn_{step:07d}.pt")
                 if step % checkpoint_interval == 0:
                     save_checkpoint()
             if not done:  # stopped or out of steps mid-episode: it is not logged
@@ -137,7 +138,7 @@ def train_dqn(
     finally:
         save_checkpoint()
         if step >= total_steps:
-            save_policy(out / "final.pt")
+            save_policy_now(out / "final.pt")
         episodes_log.close()
         evals_log.close()
         env.close()

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from walker_ros.deployment.evolved import EvolvedPolicy, atomic_savez
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout, this_node
@@ -21,8 +22,6 @@ from walker_ros.learning.common.logs import CsvLog, read_csv, wall_s_before
 from walker_ros.learning.evolution.evolution import (
     Evolution,
     EvolutionConfig,
-    EvolvedPolicy,
-    atomic_savez,
     play,
 )
 from walker_ros.robot.perturbations import EASING_CONDITIONS, Conditions

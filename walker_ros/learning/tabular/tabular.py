@@ -9,10 +9,8 @@ training position added, RNG states as JSON text.
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import json
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,86 +19,18 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from walker_ros.deployment.tabular import (
+    MONTE_CARLO_FORMAT,
+    QLEARNING_FORMAT,
+    Discretizer,
+    check_actions,
+    check_format,
+    read_npz,
+    read_tables,
+    write_npz,
+)
 from walker_ros.errors import ModelError
 from walker_ros.robot.walker_env import EnvUnavailable, Stopped
-
-OBS_DIM = 24
-ACT_DIM = 4
-
-
-@dataclass(frozen=True)
-class Discretizer:
-    """Bucketed state: each chosen observation feature is cut at fixed edges.
-
-    Feature `i` falls in bucket `bisect_right(edges[i], obs[features[i]])`, one of
-    `len(edges[i]) + 1`; the buckets combine mixed-radix into one index in
-    `[0, n_states)`. The defaults keep only what decides balance and gait phase, so the table
-    stays at 6,480 states, of which a default training run visits about a fifth:
-
-    - hull angle (obs 0), 5 buckets: pitching forward, a little forward, level, leaning back
-      (where the split-leg stance rests, about 0.45 rad), falling back. The last cut matters:
-      without it a resting stance and a backward fall share a state;
-    - hull angular velocity (obs 1), 3 buckets: pitching forward, steady, pitching back;
-    - horizontal velocity (obs 2), 3 buckets: backwards, slow, moving on;
-    - hip angles (obs 4, 9), 3 buckets each: leg behind, under, ahead of the hull;
-    - knee angles (obs 6, 11), 2 buckets each: bent or straight;
-    - foot contacts (obs 8, 13), 2 buckets each.
-
-    Lidar (obs 14-23) is left out: on flat ground it says little a greedy table can use.
-    """
-
-    features: tuple[int, ...] = (0, 1, 2, 4, 9, 6, 11, 8, 13)
-    """Observation indices, in the order their buckets are combined."""
-    edges: tuple[tuple[float, ...], ...] = (
-        (-0.25, -0.05, 0.2, 0.6),
-        (-0.05, 0.05),
-        (0.0, 0.1),
-        (-0.3, 0.4),
-        (-0.3, 0.4),
-        (0.2,),
-        (0.2,),
-        (0.5,),
-        (0.5,),
-    )
-    """Ascending cut points per feature; a feature with k edges has k + 1 buckets."""
-
-    def __post_init__(self) -> None:
-        if len(self.features) != len(self.edges) or not self.features:
-            raise ValueError("Discretizer needs one edge list per feature")
-        for index, cuts in zip(self.features, self.edges, strict=True):
-            if not 0 <= index < OBS_DIM:
-                raise ValueError(f"feature index {index} is outside the observation")
-            if not cuts or list(cuts) != sorted(cuts):
-                raise ValueError(f"edges of feature {index} must be non-empty and ascending")
-
-    @property
-    def sizes(self) -> tuple[int, ...]:
-        """Buckets per feature."""
-        return tuple(len(cuts) + 1 for cuts in self.edges)
-
-    @property
-    def n_states(self) -> int:
-        """Size of the state space: the product of the bucket counts."""
-        return int(np.prod(self.sizes))
-
-    def __call__(self, obs: Sequence[float] | np.ndarray) -> int:
-        """The state index of one observation; plain Python because it runs every step."""
-        index = 0
-        for feature, cuts in zip(self.features, self.edges, strict=True):
-            index = index * (len(cuts) + 1) + bisect.bisect_right(cuts, float(obs[feature]))
-        return index
-
-    def to_json(self) -> str:
-        return json.dumps({"features": list(self.features), "edges": [list(e) for e in self.edges]})
-
-    @classmethod
-    def from_json(cls, text: str) -> Discretizer:
-        fields = json.loads(text)
-        return cls(
-            features=tuple(int(i) for i in fields["features"]),
-            edges=tuple(tuple(float(x) for x in cuts) for cuts in fields["edges"]),
-        )
-
 
 DEFAULT_ACTIONS = np.array(
     [
@@ -188,11 +118,7 @@ class _TabularAgent:
     ):
         self.config = config if config is not None else self.CONFIG()
         self.discretizer = discretizer if discretizer is not None else Discretizer()
-        self.actions = np.array(DEFAULT_ACTIONS if actions is None else actions, dtype=np.float32)
-        if self.actions.ndim != 2 or self.actions.shape[1] != ACT_DIM or not len(self.actions):
-            raise ValueError(f"actions must be an (n, {ACT_DIM}) array")
-        if not np.all(np.abs(self.actions) <= 1.0):
-            raise ValueError("actions must lie in [-1, 1]")
+        self.actions = check_actions(DEFAULT_ACTIONS if actions is None else actions)
         self.rng = np.random.default_rng(self.config.seed)
         self._init_tables((self.discretizer.n_states, len(self.actions)))
 
@@ -237,7 +163,7 @@ class _TabularAgent:
 
     def save(self, path: str | Path) -> None:
         """Write an `.npz` atomically: a crash leaves the old file or the new one."""
-        _write_npz(Path(path), self._model_arrays())
+        write_npz(Path(path), self._model_arrays())
 
     @classmethod
     def load(cls, path: str | Path) -> Any:
@@ -246,24 +172,18 @@ class _TabularAgent:
         Read with `allow_pickle=False`, so an object array in the file is an error, not code.
         """
         path = Path(path)
-        return cls._from_arrays(path, _read_npz(path, "model"))
+        return cls._from_arrays(path, read_npz(path, "model"))
 
     @classmethod
     def _from_arrays(cls, path: Path, arrays: dict[str, np.ndarray]) -> Any:
-        fmt = arrays.get("format")
-        if fmt is None or fmt.dtype.kind != "U" or str(fmt) != cls.FORMAT:
-            raise ModelError(f"{path}: not a {cls.FORMAT} model")
+        check_format(path, arrays, cls.FORMAT)
         try:
             config = cls.CONFIG(**json.loads(str(arrays["config"])))
             discretizer = Discretizer.from_json(str(arrays["discretizer"]))
             agent = cls(config, discretizer, arrays["actions"])
-            for name in cls.TABLES:
-                table, expected = arrays[name], getattr(agent, name)
-                if table.shape != expected.shape or table.dtype.kind not in "fiu":
-                    raise ValueError(f"{name} is {table.dtype}{table.shape}, not {expected.shape}")
-                if not np.all(np.isfinite(table)):
-                    raise ValueError(f"{name} holds NaN or infinity")
-                setattr(agent, name, table.astype(expected.dtype))
+            tables = {name: getattr(agent, name) for name in cls.TABLES}
+            for name, table in read_tables(arrays, tables).items():
+                setattr(agent, name, table)
         except (KeyError, TypeError, ValueError) as err:
             raise ModelError(f"{path}: model does not match {cls.__name__}: {err}") from None
         return agent
@@ -272,7 +192,7 @@ class _TabularAgent:
         """The model plus where training stands, written atomically: episodes done (which
         also fixes the epsilon schedule), env steps, and the learner's and the env's numpy
         RNG states as JSON text."""
-        _write_npz(
+        write_npz(
             Path(path),
             {
                 **self._model_arrays(),
@@ -292,7 +212,7 @@ class _TabularAgent:
         env (a restarted process) gets the same terrain and start but can drift a few episodes
         later; the same env object resumes exactly."""
         path = Path(path)
-        arrays = _read_npz(path, "checkpoint")
+        arrays = read_npz(path, "checkpoint")
         saved = self._from_arrays(path, arrays)
         changed = [
             name
@@ -321,38 +241,10 @@ class _TabularAgent:
         return episode, step
 
 
-def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write arrays to `path` through a temporary file and os.replace."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with tmp.open("wb") as file:
-            np.savez(file, **arrays)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _read_npz(path: Path, kind: str) -> dict[str, np.ndarray]:
-    """Every array of an `.npz` read with `allow_pickle=False`; ModelError (one line) if not."""
-    if not path.is_file():
-        raise ModelError(f"{path}: {kind} file not found")
-    try:
-        loaded = np.load(path, allow_pickle=False)
-        if not isinstance(loaded, np.lib.npyio.NpzFile):
-            raise ModelError(f"{path}: not an .npz {kind} file")
-        with loaded:
-            return {name: loaded[name] for name in loaded.files}
-    except ModelError:
-        raise
-    except Exception as err:  # zipfile, OSError, ValueError (pickled arrays), ...
-        raise ModelError(f"{path}: cannot read {kind} file ({type(err).__name__})") from None
-
-
 class QLearning(_TabularAgent):
     """Off-policy TD control: Q[s, a] moves toward r + gamma * max Q[s'] after every step."""
 
-    FORMAT = "walker_ros.tabular.qlearning/1"
+    FORMAT = QLEARNING_FORMAT
     CONFIG = QLearningConfig
     TABLES = ("q",)
     config: QLearningConfig
@@ -376,7 +268,7 @@ class QLearning(_TabularAgent):
 class MonteCarlo(_TabularAgent):
     """Monte Carlo control: Q[s, a] is the average discounted return that followed (s, a)."""
 
-    FORMAT = "walker_ros.tabular.monte_carlo/1"
+    FORMAT = MONTE_CARLO_FORMAT
     CONFIG = MonteCarloConfig
     TABLES = ("returns_sum", "counts")
     config: MonteCarloConfig

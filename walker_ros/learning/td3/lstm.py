@@ -9,18 +9,11 @@ training saw, step for step, as in LSTM-TD3 and the MLP-window hardcore walkers.
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-
-def observation_dim(input_dim: int, memory: int, act_dim: int) -> int:
-    """The observation's size inside an input of `input_dim` with a window of `memory`."""
-    obs_dim, rest = divmod(input_dim - memory * act_dim, memory + 1)
-    if rest or obs_dim < 1:
-        raise ValueError(f"an input of {input_dim} values holds no window of {memory} steps")
-    return obs_dim
+from walker_ros.deployment.numpy_policies import observation_dim
 
 
 class LSTM(nn.Module):
@@ -98,37 +91,3 @@ class MemoryTwinCritic(nn.Module):
 
     def q1(self, x: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self.first(x, act)
-
-
-class NumpyMemoryActor:
-    """MemoryActor's forward pass in numpy for one input at a time (deployment)."""
-
-    def __init__(self, actor: MemoryActor):
-        net = actor.net
-        weights = {
-            k: t.detach().cpu().numpy().astype(np.float32) for k, t in net.state_dict().items()
-        }
-        self.obs_dim, self.memory = net.obs_dim, net.memory
-        self.w_ih, self.w_hh = weights["lstm.input.weight"].T, weights["lstm.hidden.weight"].T
-        self.b = weights["lstm.input.bias"]
-        self.layers = [
-            (weights[f"{n}.weight"].T, weights[f"{n}.bias"]) for n in ("fc1", "fc2", "out")
-        ]
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float32)
-        obs, window = x[: self.obs_dim], x[self.obs_dim :].reshape(self.memory, -1)
-        units = self.w_hh.shape[0]
-        h = c = np.zeros(units, dtype=np.float32)
-        for step in window:  # gates: input, forget, cell, output
-            i, f, g, o = np.split(step @ self.w_ih + h @ self.w_hh + self.b, 4)
-            c = _sigmoid(f) * c + _sigmoid(i) * np.tanh(g)
-            h = _sigmoid(o) * np.tanh(c)
-        (w1, b1), (w2, b2), (w3, b3) = self.layers
-        z = np.maximum(np.concatenate([obs, h]) @ w1 + b1, 0.0)
-        z = np.maximum(z @ w2 + b2, 0.0)
-        return np.tanh(z @ w3 + b3)
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))

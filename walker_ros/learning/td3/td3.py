@@ -19,14 +19,18 @@ from torch.func import functional_call, grad_and_value
 from torch.nn import functional as F
 from torch.optim.adam import adam
 
+from walker_ros.deployment.numpy_policies import (
+    TORCH_FORMATS,
+    DeployedPolicy,
+    NumpyActor,
+    NumpyMemoryActor,
+    as_arrays,
+)
 from walker_ros.errors import ModelError
 from walker_ros.learning.common.checkpoints import load_tensors
-from walker_ros.learning.td3.lstm import MemoryActor, MemoryTwinCritic, NumpyMemoryActor
-from walker_ros.robot.action_repeat import RepeatAct
-from walker_ros.robot.command_history import CommandHistory, HistoryAct
-from walker_ros.robot.memory import MemoryAct
+from walker_ros.learning.td3.lstm import MemoryActor, MemoryTwinCritic
 
-TD3_FORMAT, LSTM_FORMAT = "walker_ros.td3/1", "walker_ros.lstm/1"
+TD3_FORMAT, LSTM_FORMAT = TORCH_FORMATS["td3"], TORCH_FORMATS["lstm"]
 
 
 @dataclass
@@ -107,43 +111,22 @@ class Actor(nn.Module):
         return torch.tanh(self.out(h.float()))
 
 
-class NumpyActor:
-    """The actor's forward pass in numpy for one observation at a time (deployment): torch's
-    per-call overhead makes it several times slower at batch size 1."""
-
-    def __init__(self, actor: Actor):
-        self.layers = [
-            (layer.weight.detach().cpu().numpy().T.copy(), layer.bias.detach().cpu().numpy().copy())
-            for layer in (actor.fc1, actor.fc2, actor.out)
-        ]
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        (w1, b1), (w2, b2), (w3, b3) = self.layers
-        h = np.maximum(np.asarray(obs, dtype=np.float32) @ w1 + b1, 0.0)
-        h = np.maximum(h @ w2 + b2, 0.0)
-        return np.tanh(h @ w3 + b3)
-
-
-def numpy_actor(actor: nn.Module):
-    """The actor's numpy form for one input at a time: NumpyActor, or with memory
-    NumpyMemoryActor; picklable (a worker process collects with it)."""
-    return NumpyMemoryActor(actor) if isinstance(actor, MemoryActor) else NumpyActor(actor)
+def numpy_actor(actor: nn.Module) -> NumpyActor | NumpyMemoryActor:
+    """The actor's numpy form for one input at a time (walker_ros.deployment.numpy_policies):
+    NumpyActor, or with memory NumpyMemoryActor; picklable (a worker process collects with
+    it)."""
+    weights = as_arrays(actor.state_dict())
+    if isinstance(actor, MemoryActor):
+        net = {name.removeprefix("net."): t for name, t in weights.items()}
+        return NumpyMemoryActor(net, actor.net.obs_dim, actor.net.memory)
+    return NumpyActor(weights)
 
 
 def deployed(agent: TD3):
-    """The agent's actor as it runs on the robot, one observation at a time: in numpy, fed
-    what it learned from (its last commands, or with memory its window), deciding every
-    deployed_repeat-th step. ModelError when its input fits neither."""
-    cfg, actor = agent.config, numpy_actor(agent.actor)
-    if cfg.memory:
-        act = MemoryAct(actor, cfg.memory, agent.actor.net.obs_dim)
-    else:
-        try:
-            length = CommandHistory.length_for(agent.obs_dim)
-        except ValueError as err:
-            raise ModelError(str(err)) from None
-        act = HistoryAct(actor, length) if length else actor
-    return RepeatAct(act, cfg.deployed_repeat) if cfg.deployed_repeat > 1 else act
+    """The agent's actor as it runs on the robot (DeployedPolicy.act): the very act a policy
+    node runs from the `.npz` written beside its `.pt`. ModelError when its input fits
+    neither a command history nor a window."""
+    return DeployedPolicy.from_state(agent.policy_state()).act()
 
 
 class Critic(nn.Module):

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
-from walker_ros.learning.common.checkpoints import load_tensors, save_tensors
+from walker_ros.learning.common.checkpoints import load_tensors, save_policy, save_tensors
 from walker_ros.learning.common.collection import Exploration, InlineCollector, WorkerCollector
 from walker_ros.learning.common.hardware import (
     choose_compile,
@@ -470,7 +470,7 @@ class _TD3Run:
             }
             for name, target in (("actor", False), ("target", True)):
                 state = self.agent.policy_state(target) | {"record": record}
-                save_tensors(state, self.out / f"snapshots/{name}_{step:07d}.pt")
+                save_policy(state, self.out / f"snapshots/{name}_{step:07d}.pt")
 
     def _snapshot(self):
         """The actor as it is now, as deployed: on a plain env (it keeps its own inputs)."""
@@ -484,7 +484,7 @@ class _TD3Run:
             )
             if summary["mean"] >= cfg.target_return and not self.solved:
                 self.solved = True
-                save_tensors(job["policy"], self.out / "solved.pt")
+                save_policy(job["policy"], self.out / "solved.pt")
                 record = {k: job[k] for k in ("step", "episode", "wall_s")}
                 record |= {k: v for k, v in summary.items() if k != "returns"}
                 record["checked_wall_s"] = self._wall_s()
@@ -497,7 +497,7 @@ class _TD3Run:
         self.bar.set_postfix_str(f"eval {summary['mean']:.1f}")
         if summary["mean"] > self.best_mean:
             self.best_mean = summary["mean"]
-            save_tensors(job["policy"], self.out / "best.pt")
+            save_policy(job["policy"], self.out / "best.pt")
         if self.on_eval is not None:
             self.on_eval(row)
         if (
@@ -526,7 +526,7 @@ class _TD3Run:
         raised now."""
         self._save_checkpoint()
         if self.step >= self.cfg.total_steps or self.solved:
-            save_tensors(self.agent.policy_state(), self.out / "final.pt")
+            save_policy(self.agent.policy_state(), self.out / "final.pt")
         self.episodes_log.close()
         self.evals_log.close()
         if self.lost is not None:
