@@ -149,6 +149,24 @@ def lockstep_rows(text: str) -> list[Row]:
     return rows
 
 
+def policy_footprint_rows(text: str) -> list[Row]:
+    sim = line(r"\s*sim \(baseline\)\s+(?P<rss>{n})\s*", text)
+    policies = lines(
+        r"\s*(?P<name>\S+_policy)\s+(?P<rss>{n})\s+(?P<ready>{n})\s+(?P<first>{n})", text
+    )
+    if not (sim and policies):
+        return []
+    return [
+        (
+            f"`bench/policy_footprint.py`: {m['name']} beside a realtime sim, default model",
+            f"RSS {m['rss']} MiB, ready {m['ready']} s, first command {m['first']} s",
+            f"sim {sim['rss']} MiB",
+            f"{float(m['rss']) / float(sim['rss']):.2f}x",
+        )
+        for m in policies
+    ]
+
+
 def realtime_under_load_rows(text: str) -> list[Row]:
     setup = line(
         r".*, (?P<busy>\d+) busy processes, real_time_factor (?P<rate>{n}), "
@@ -376,6 +394,7 @@ BENCHES = {
     "memory_speed": Bench(
         [], ["--updates", "5", "--memories", "0", "6", "--no-compile"], memory_speed_rows
     ),
+    "policy_footprint": Bench([], ["--policies", "td3", "--settle", "0.5"], policy_footprint_rows),
     "realtime_under_load": Bench(
         ["--episodes", "10"],
         ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8", "--hardcore"],

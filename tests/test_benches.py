@@ -40,6 +40,7 @@ SMOKE = {
         "SBX SAC estimate",
     ),
     "trainer_over_ros.py": (["--sims", "1", "--steps", "50", "--start", "100"], "learning steps/s"),
+    "policy_footprint.py": (["--policies", "td3", "--settle", "0.5"], "sim (baseline)"),
     "realtime_under_load.py": (
         ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8", "--hardcore"],
         "in process, the suite's rows",
