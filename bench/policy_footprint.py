@@ -25,6 +25,7 @@ from std_msgs.msg import Float64MultiArray
 
 from walker_ros import contract
 from walker_ros.executables import EXECUTABLES
+from walker_ros.learning.common.hardware import cpu_name
 
 DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "93"))  # the caller's, else one of its own
 WALKER_ROS = str(Path(sys.executable).with_name("walker-ros"))
@@ -36,13 +37,6 @@ def rss_mib(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
     return float("nan")
-
-
-def cpu_name() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.partition(":")[2].strip()
-    return "unknown CPU"
 
 
 class Node:
