@@ -89,9 +89,11 @@ def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path
     out = tmp_path / "run"
     trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, snapshot_interval=100))
     trainer.train(lambda: False)
-    names = sorted(p.name for p in (out / "snapshots").iterdir())
+    names = sorted(p.name for p in (out / "snapshots").glob("*.pt"))
     steps = ("0000100", "0000200", "0000300")
     assert names == [f"actor_{s}.pt" for s in steps] + [f"target_{s}.pt" for s in steps]
+    deployed = sorted(p.name for p in (out / "snapshots").glob("*.npz"))
+    assert deployed == [name.replace(".pt", ".npz") for name in names]  # each one's .npz
     kept = {name: load_tensors(out / "snapshots" / name)["actor"] for name in names}
 
     def same(a, b):
@@ -270,6 +272,7 @@ def test_a_target_return_stops_the_run_once_a_check_confirms_it(ros, tmp_path, p
     assert solved["step"] == 150 and solved["episodes"] == 2  # the first evaluation passed
     assert solved["mean"] >= -1000.0
     assert (out / "model.pt").read_bytes() == (out / "solved.pt").read_bytes()
+    assert (out / "model.npz").read_bytes() == (out / "solved.npz").read_bytes()
     assert int(load_tensors(out / "checkpoint.pt")["step"]) < 100_000
 
 
