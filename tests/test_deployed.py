@@ -135,18 +135,20 @@ def test_no_policy_node_imports_torch(tmp_path):
     onnx = export_td3(model_path("td3", "nominal"), tmp_path / "td3.onnx")
     script = textwrap.dedent(
         f"""
+        import importlib
         import sys
         import numpy as np
         import rclpy
-        from walker_ros.nodes.policy import policy_act, policy_node
         from rclpy.parameter import Parameter
+        from walker_ros.executables import EXECUTABLES
 
         rclpy.init()
         runs = [(p, None) for p in {POLICIES!r}] + [("td3", {str(onnx)!r})]
         for policy, model in runs:
+            module = importlib.import_module(EXECUTABLES[policy + "_policy"].split(":")[0])
             overrides = [Parameter("model", value=model)] if model else []
-            node = policy_node(make_act=policy_act(policy), name=policy + "_policy",
-                               parameter_overrides=overrides)
+            node = module.policy_node(make_act=module.policy_act(policy), name=policy + "_policy",
+                                      parameter_overrides=overrides)
             node.act(np.zeros(24, dtype=np.float32))
             node.destroy_node()
             assert "torch" not in sys.modules, (policy, model)
