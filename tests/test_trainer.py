@@ -12,7 +12,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import contract
-from walker_ros.deployment.models import model_path
+from walker_ros.deployment.models import torch_model_path
 from walker_ros.learning.common.checkpoints import load_tensors, training_record
 from walker_ros.learning.tabular.tabular import MonteCarlo, QLearning
 from walker_ros.learning.tabular.training import train_tabular
@@ -89,9 +89,11 @@ def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path
     out = tmp_path / "run"
     trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, snapshot_interval=100))
     trainer.train(lambda: False)
-    names = sorted(p.name for p in (out / "snapshots").iterdir())
+    names = sorted(p.name for p in (out / "snapshots").glob("*.pt"))
     steps = ("0000100", "0000200", "0000300")
     assert names == [f"actor_{s}.pt" for s in steps] + [f"target_{s}.pt" for s in steps]
+    deployed = sorted(p.name for p in (out / "snapshots").glob("*.npz"))
+    assert deployed == [name.replace(".pt", ".npz") for name in names]  # each one's .npz
     kept = {name: load_tensors(out / "snapshots" / name)["actor"] for name in names}
 
     def same(a, b):
@@ -270,6 +272,7 @@ def test_a_target_return_stops_the_run_once_a_check_confirms_it(ros, tmp_path, p
     assert solved["step"] == 150 and solved["episodes"] == 2  # the first evaluation passed
     assert solved["mean"] >= -1000.0
     assert (out / "model.pt").read_bytes() == (out / "solved.pt").read_bytes()
+    assert (out / "model.npz").read_bytes() == (out / "solved.npz").read_bytes()
     assert int(load_tensors(out / "checkpoint.pt")["step"]) < 100_000
 
 
@@ -340,7 +343,7 @@ def test_a_run_can_start_from_the_shipped_robust_actor(ros, tmp_path):
         anchor=0.4,
     )
     ros.add(TrainerNode, parameter_overrides=overrides).train(lambda: False)
-    shipped = TD3.load_policy(model_path("td3", "robust")).actor.state_dict()
+    shipped = TD3.load_policy(torch_model_path("td3", "robust")).actor.state_dict()
     final = load_tensors(out / "final.pt")
     assert all(torch.equal(final["actor"][name], shipped[name]) for name in shipped)
     assert json.loads(final["config"])["anchor"] == 0.4
@@ -367,10 +370,10 @@ def test_n_step_targets_reach_the_learner(ros, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("shipped", ["nominal", "robust"])
 def test_the_numpy_actor_acts_as_the_torch_one(shipped):
-    from walker_ros.learning.td3.td3 import NumpyActor
+    from walker_ros.learning.td3.td3 import numpy_actor
 
-    agent = TD3.load_policy(model_path("td3", shipped))
-    fast = NumpyActor(agent.actor)
+    agent = TD3.load_policy(torch_model_path("td3", shipped))
+    fast = numpy_actor(agent.actor)
     rng = np.random.default_rng(0)
     for obs in rng.normal(size=(100, agent.obs_dim)).astype(np.float32):
         np.testing.assert_allclose(fast(obs), agent.predict(obs), atol=1e-4)
