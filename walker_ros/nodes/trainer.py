@@ -307,7 +307,7 @@ class TrainerNode(Node):
     def _declare_dqn(self, declare_) -> None:
         """The dqn.* parameters (DQNConfig's defaults); the steps, buffer, learning_starts,
         fall_reward, intervals and conditions are the trainer's own."""
-        with stopping.deferred():  # a start-up signal inside torch's C++ import aborts it
+        with stopping.exits_at_once():  # torch's import outlasts a stop's deadline; none kept
             from walker_ros.learning.dqn.dqn import DQNConfig
 
         recipe = DQNConfig()
@@ -425,7 +425,7 @@ class TrainerNode(Node):
         return model
 
     def _train_td3(self, envs, out: Path, stopped: Callable[[], bool]) -> Path:
-        with stopping.deferred():  # a start-up signal inside torch's C++ import aborts it
+        with stopping.exits_at_once():  # torch's import outlasts a stop's deadline; none kept
             from walker_ros.learning.td3.td3 import TD3Config
             from walker_ros.learning.td3.training import TrainConfig, train_td3
 
@@ -484,7 +484,7 @@ class TrainerNode(Node):
         OUTPUT/model.npz is the best evaluated network, else the last."""
         from walker_ros.evaluation.fanout import Fanout, FanoutError
 
-        with stopping.deferred():  # the training loops import torch
+        with stopping.exits_at_once():  # the training loops import torch; nothing kept yet
             from walker_ros.learning.evolution.training import train_evolution
 
         if self.source != "local":
