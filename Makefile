@@ -56,7 +56,7 @@ test-under-load: $(STAMP)
 
 # Every executable started and stopped 100 times, the signal at a random moment (a few minutes
 # each), and 50 runs of each kind of double stop and of recorded runs in a row; prints each
-# one's exit times. `make test` runs 10 stops each and 6 of the others.
+# one's exit times. `make test` runs 5 stops each and 3 of the others.
 stress-stops: $(STAMP)
 	WALKER_ROS_STOPS=100 $(BIN)/python -m pytest -q -s tests/test_signals.py -k stops_within
 	WALKER_ROS_REPEATS=50 $(BIN)/python -m pytest -q tests/test_stops_keep_data.py \

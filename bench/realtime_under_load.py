@@ -7,7 +7,7 @@ of held steps were (late_runs), and the same runs in process under the suite's l
 rows, to compare. Not a test.
 
 Usage: python bench/realtime_under_load.py [--busy 8] [--episodes 20] [--models nominal robust]
-       [--hardcore]
+       [--hardcore] [--suite-steps 20000]
 """
 
 from __future__ import annotations
@@ -121,6 +121,9 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=4.0, help="real_time_factor (4)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--hardcore", action="store_true", help="BipedalWalkerHardcore-v3")
+    parser.add_argument(
+        "--suite-steps", type=int, default=20_000, help="steps of each in-process row (20,000)"
+    )
     args = parser.parse_args()
     terrain = "hardcore" if args.hardcore else "normal"
     print(
@@ -146,11 +149,11 @@ def main() -> int:
     finally:
         for p in load:
             p.kill()
-    print("in process, the suite's rows (20,000 steps each):")
+    print(f"in process, the suite's rows ({args.suite_steps:,} steps each):")
     for row in SUITE:
         if "command_late" in row.values:
-            runs = in_process_runs(row.values, 20_000)
-            print(f"  {row.condition} {row.level}: {held_share(runs, 20_000)}")
+            runs = in_process_runs(row.values, args.suite_steps)
+            print(f"  {row.condition} {row.level}: {held_share(runs, args.suite_steps)}")
     return 0
 
 

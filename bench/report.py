@@ -388,8 +388,10 @@ PRECISIONS = ["fp32", "bf16"] if native_bf16() else ["fp32"]
 
 # smoke arguments: tests/test_benches.py's SMOKE
 BENCHES = {
-    "fanout_cost": Bench([], ["--episodes", "1", "--jobs", "2"], fanout_cost_rows),
-    "ga_speed": Bench([], ["--generations", "1", "--population", "4"], ga_speed_rows),
+    "fanout_cost": Bench([], ["--episodes", "1", "--jobs", "2", "--rows", "2"], fanout_cost_rows),
+    "ga_speed": Bench(
+        [], ["--generations", "1", "--population", "4", "--jobs", "1"], ga_speed_rows
+    ),
     "lockstep": Bench([], ["--seconds", "1"], lockstep_rows),
     "memory_speed": Bench(
         [], ["--updates", "5", "--memories", "0", "6", "--no-compile"], memory_speed_rows
@@ -397,7 +399,10 @@ BENCHES = {
     "policy_footprint": Bench([], ["--policies", "td3", "--settle", "0.5"], policy_footprint_rows),
     "realtime_under_load": Bench(
         ["--episodes", "10"],
-        ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8", "--hardcore"],
+        [
+            *("--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8"),
+            *("--hardcore", "--suite-steps", "2000"),
+        ],
         realtime_under_load_rows,
     ),
     "recipe_speed": Bench(

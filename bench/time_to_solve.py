@@ -20,7 +20,8 @@ each (the learner and its collector), every seed's folder on the node that ran i
 
 Usage: python bench/time_to_solve.py [--seeds 0 1 2] [--recipe fast] [--max-steps 600000]
            [--out runs/time_to_solve] [--plot docs/time_to_solve.png] [--json FILE]
-           [--peer-steps 1500] [--eager] [--jobs 1] [--address HOST:PORT]
+           [--peer-steps 1500] [--peers "SB3 TD3" "SBX TD3" "SBX SAC"] [--eager] [--jobs 1]
+           [--address HOST:PORT]
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ CLASSIC_STEPS_TO_SOLVE = 340_000  # td3.pt (docs/models.md)
 FAST_EAGER_STEPS_TO_SOLVE = 170_000  # the fast recipe, eager: docs/time_to_solve, median seed
 ZOO_STEPS_TO_300 = 743_000  # RL Zoo TD3, BipedalWalker-v3 (facts: rolling 100-episode mean)
 ZOO_SAC_STEPS = 500_000  # RL Zoo SAC's run: 297.7 at its end, so at least this many to 300
+PEERS = ("SB3 TD3", "SBX TD3", "SBX SAC")
 GOAL, MOONSHOT = 0.5, 0.25  # of the fast recipe's eager time, median over the seeds
 
 
@@ -189,6 +191,9 @@ def main() -> int:
     parser.add_argument(
         "--peer-steps", type=int, default=1_500, help="timed steps of each peer; 0: skip them"
     )
+    parser.add_argument(
+        "--peers", nargs="+", default=list(PEERS), choices=PEERS, help="which peers to time (all)"
+    )
     parser.add_argument("--eager", action="store_true", help="train without compile:=true")
     parser.add_argument("--speed-steps", type=int, default=3_000, help="timed baseline steps")
     fanout.add_arguments(parser, "seeds (two CPUs each)", jobs=1)
@@ -208,12 +213,14 @@ def main() -> int:
     if args.peer_steps:
         # each in a process of its own, so that no library's runtime (JAX's threads, SB3's
         # torch settings) stays in the process that times the baseline and the seeds
-        zoo = TD3Config(learning_starts=500)
-        sb3 = in_own_process(stable_baselines3, args.peer_steps, 500, zoo)
-        peers["SB3 TD3"] = (sb3, ZOO_STEPS_TO_300)
+        if "SB3 TD3" in args.peers:
+            zoo = TD3Config(learning_starts=500)
+            sb3 = in_own_process(stable_baselines3, args.peer_steps, 500, zoo)
+            peers["SB3 TD3"] = (sb3, ZOO_STEPS_TO_300)
         for algorithm, steps in (("TD3", ZOO_STEPS_TO_300), ("SAC", ZOO_SAC_STEPS)):
-            rate = in_own_process(sbx_steps_per_s, algorithm, args.peer_steps, 500)
-            peers[f"SBX {algorithm}"] = (rate, steps)
+            if f"SBX {algorithm}" in args.peers:
+                rate = in_own_process(sbx_steps_per_s, algorithm, args.peer_steps, 500)
+                peers[f"SBX {algorithm}"] = (rate, steps)
         for name, (rate, steps) in peers.items():
             print(f"{name} (Zoo): {rate:.1f} env steps/s -> {steps / rate / 60:.1f} min")
 

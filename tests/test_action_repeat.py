@@ -140,6 +140,7 @@ def repeat_model(tmp_path_factory):
     return out / "final.pt"
 
 
+@pytest.mark.slow
 def test_the_trained_file_decides_as_it_was_trained(repeat_model):
     agent = TD3.load_policy(repeat_model)
     act = load_act("td3", repeat_model)

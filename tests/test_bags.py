@@ -104,6 +104,7 @@ def recording(tmp_path_factory):
     return out, sim.physics_steps, counts
 
 
+@pytest.mark.slow
 def test_counts_match_what_was_published_with_both_readers(recording):
     out, physics_steps, published = recording
     assert published[f"/{contract.JOINT_STATES}"] == physics_steps
@@ -273,6 +274,7 @@ def test_an_observation_out_of_sequence_costs_its_own_transitions_only(
     assert np.array_equal(strayed.stamp, whole.stamp[whole.stamp != 51 * bags.STEP_NS])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_sim_time_bags_log_each_message_at_the_sim_time_it_carries(ros, tmp_path, storage):
     """Stamped messages at their stamp, /clock at its value, reward and commands at the latest
@@ -303,6 +305,7 @@ def test_sim_time_bags_log_each_message_at_the_sim_time_it_carries(ros, tmp_path
     assert bags.step_coverage(out) == (bags.StepCoverage("", sim.physics_steps, ()),)
 
 
+@pytest.mark.slow
 def test_episodes_and_the_cli(recording, tmp_path, capsys):
     out, _, _ = recording
     report = bags.episodes(out)
@@ -348,6 +351,7 @@ def test_user_errors_are_one_line(recording, tmp_path, capsys):
     assert bag_cli.__doc__
 
 
+@pytest.mark.slow
 def test_reindex_rebuilds_the_metadata_of_a_bag_left_without_one(recording, tmp_path):
     out, _, published = recording
     copy = tmp_path / out.name
@@ -362,6 +366,7 @@ def test_reindex_rebuilds_the_metadata_of_a_bag_left_without_one(recording, tmp_
     assert sorted(p.name for p in copy.iterdir()) == ["metadata.yaml", f"{out.name}.mcap"]
 
 
+@pytest.mark.slow
 def test_sqlite3_storage_with_compression(ros, tmp_path):
     out = tmp_path / "run_db3"
     sim, published = record_run(ros, out, episodes=1, storage="sqlite3", compression="zstd")
@@ -377,6 +382,7 @@ def test_sqlite3_storage_with_compression(ros, tmp_path):
     assert result.terminated.sum() == 1
 
 
+@pytest.mark.slow
 def test_split_by_size_rolls_over_into_complete_bags(ros, tmp_path):
     out = tmp_path / "split"
     _, published = record_run(ros, out, episodes=1, split_size=15_000)
@@ -455,6 +461,7 @@ def episode_data(out: Path, row: bags.EpisodeRow) -> tuple[np.ndarray, np.ndarra
     return result.action[steps], result.reward[steps]
 
 
+@pytest.mark.slow
 def test_render_gifs_of_recorded_episodes(recording, tmp_path, capsys):
     out, _, _ = recording
     rows = bags.episodes(out).rows
@@ -505,6 +512,7 @@ def test_render_refuses_a_replay_that_differs_from_the_bag(recording, tmp_path, 
     assert not (tmp_path / "e0.gif").exists() and not (tmp_path / "e1.gif").exists()
 
 
+@pytest.mark.slow
 def test_render_finds_hardcore_and_reseeds_the_bag_does_not_show(ros, tmp_path):
     """Setting the seed to its own value reseeds (a fresh hardcore world) at the next reset."""
     out = tmp_path / "hard"

@@ -20,10 +20,12 @@ SAMPLES = Path(__file__).resolve().parent / "data" / "bench_samples"  # their sm
 
 # bench: (tiny arguments, a line its report always has); time_to_solve exits 1 when the
 # median seed is not solved within the goal, as none can be in 300 steps. Its smoke run is
-# test_the_time_to_solve_seeds_run_as_ray_tasks, with these arguments and its Ray's.
+# test_the_time_to_solve_seeds_run_as_ray_tasks, with these arguments and its Ray's; it times
+# the torch peer alone (SBX's two peers differ only in their constructors and cost two JAX
+# compiles, minutes here: `make bench` runs them).
 SMOKE = {
-    "fanout_cost.py": (["--episodes", "1", "--jobs", "2"], "with start and stop"),
-    "ga_speed.py": (["--generations", "1", "--population", "4"], "same population"),
+    "fanout_cost.py": (["--episodes", "1", "--jobs", "2", "--rows", "2"], "with start and stop"),
+    "ga_speed.py": (["--generations", "1", "--population", "4", "--jobs", "1"], "same population"),
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
     "memory_speed.py": (["--updates", "5", "--memories", "0", "6", "--no-compile"], "ratios:"),
     "recipe_speed.py": (
@@ -36,19 +38,22 @@ SMOKE = {
     "time_to_solve.py": (
         [
             *("--seeds", "0", "1", "--max-steps", "300", "--out", "{tmp}/runs"),
-            *("--peer-steps", "70", "--speed-steps", "200", "--plot", "{tmp}/curve.png"),
-            "--eager",
+            *("--peer-steps", "70", "--peers", "SB3 TD3", "--speed-steps", "100"),
+            *("--plot", "{tmp}/curve.png", "--eager"),
         ],
-        "SBX SAC estimate",
+        "SB3 TD3 estimate",
     ),
     "trainer_over_ros.py": (["--sims", "1", "--steps", "50", "--start", "100"], "learning steps/s"),
     "policy_footprint.py": (["--policies", "td3", "--settle", "0.5"], "sim (baseline)"),
     "realtime_under_load.py": (
-        ["--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8", "--hardcore"],
+        [
+            *("--busy", "0", "--episodes", "1", "--models", "nominal", "--rate", "8"),
+            *("--hardcore", "--suite-steps", "2000"),
+        ],
         "in process, the suite's rows",
     ),
     "report.py": (
-        ["--smoke", "--out", "{tmp}/report", "--only", "lockstep", "td3_speed"],
+        ["--smoke", "--out", "{tmp}/report", "--only", "td3_speed"],
         "| benchmark |",
     ),
 }

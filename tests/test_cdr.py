@@ -39,6 +39,7 @@ def as_frames(msgs: contract.SensorMessages) -> cdr.SensorFrames:
     )
 
 
+@pytest.mark.slow
 def test_encoder_bytes_decode_to_the_contract_messages_over_whole_episodes():
     """rclpy decodes the bytes to exactly the messages fill_messages builds, and they are as
     long as rclpy's own (its pad bytes are uninitialised memory, so bytes can't be compared)."""

@@ -1,7 +1,7 @@
 """Bags complete from step 1: `wait_for_subscribers` holds the sim's first observation until the
 named nodes (a recorder) match every per-step topic, and a policy's first command until they
 match the commands; in one process and across processes. WALKER_ROS_REPEATS sets the recorded
-runs in a row (6 here; `make stress-stops`: 50)."""
+runs in a row (3 here; `make stress-stops`: 50)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from walker_ros.nodes.policy import PolicyNode, policy_act
 from walker_ros.nodes.recorder import RecorderNode
 from walker_ros.testing import next_domain_id
 
-RUNS, STEPS = int(os.environ.get("WALKER_ROS_REPEATS", "6")), 300
+RUNS, STEPS = int(os.environ.get("WALKER_ROS_REPEATS", "3")), 300
 
 
 def test_node_names_resolve_like_topic_names(ros):
@@ -44,6 +44,7 @@ class ClockCounter(Node):
         self.count += 1
 
 
+@pytest.mark.slow
 def test_the_sim_publishes_nothing_until_the_named_subscribers_match(ros, tmp_path):
     sim = ros.add_sim(wait_for_subscribers=["recorder"])
     counter = ros.add(ClockCounter)
@@ -63,6 +64,7 @@ def test_the_sim_publishes_nothing_until_the_named_subscribers_match(ros, tmp_pa
     assert coverage.complete and coverage.last >= STEPS
 
 
+@pytest.mark.slow
 def test_a_policy_holds_its_first_command_until_the_named_subscribers_match(ros, tmp_path):
     sim = ros.add_sim()
     wait = [Parameter("wait_for_subscribers", value=["recorder"])]

@@ -11,6 +11,7 @@ from walker_ros.robot.walker_env import WalkerSim
 JOINT_AND_CONTACT = [4, 5, 6, 7, 8, 9, 10, 11, 12, 13]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("hardcore", [False, True])
 def test_observation_round_trip_over_whole_episodes(hardcore):
     sim = WalkerSim(hardcore=hardcore)

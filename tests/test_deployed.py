@@ -127,6 +127,7 @@ def test_a_mismatched_or_corrupt_npz_is_one_error_line(tmp_path):
 POLICIES = sorted(name.removesuffix("_policy") for name in EXECUTABLES if name.endswith("_policy"))
 
 
+@pytest.mark.slow
 def test_no_policy_node_imports_torch(tmp_path):
     """Each policy executable's node, made as its main makes it (default model), in a fresh
     interpreter; and an exported ONNX file run by td3_policy."""

@@ -768,6 +768,7 @@ def pytest_examples() -> dict[str, list[str]]:
     return examples
 
 
+@pytest.mark.slow
 def test_the_pytest_examples_pass(tmp_path):
     examples = pytest_examples()
     assert examples, "no pytest example in the docs"

@@ -38,6 +38,7 @@ def test_each_joint_has_a_head_of_bins_around_its_state_value():
     assert torch.allclose(q.mean(dim=-1), value, atol=1e-6)  # the advantages average zero
 
 
+@pytest.mark.slow
 def test_it_learns_each_joints_best_torque():
     """One-step episodes whose reward is highest at torques (0.6, -0.2, 1.0, -1.0)."""
     agent = DQN(24, 4, SMALL, seed=0)
@@ -64,6 +65,7 @@ def test_the_deployed_act_takes_the_nets_greedy_bins():
         assert np.array_equal(policy(obs), agent.levels[greedy])
 
 
+@pytest.mark.slow
 def test_a_stopped_run_resumes_its_steps_buffer_and_logs(tmp_path):
     asked = []
 
@@ -145,6 +147,7 @@ def untrained_models(tmp_path) -> dict:
     return {"dqn": tmp_path / "dqn.pt", "ga": tmp_path / "ga.npz"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("policy", ["dqn", "ga"])
 def test_through_ros_each_new_learner_gives_the_in_process_returns(tmp_path, monkeypatch, policy):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))

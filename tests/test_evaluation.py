@@ -33,6 +33,7 @@ def leaning(obs):
         (lambda: load_act("ga"), 1),
     ],
 )
+@pytest.mark.slow
 def test_through_ros_gives_the_same_returns(own_domain, make_act, episodes):
     local = evaluate(make_act(), episodes, seed=8)
     through_ros = evaluate_through_ros(make_act(), episodes, seed=8)

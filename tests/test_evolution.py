@@ -101,6 +101,7 @@ def test_a_fall_reward_replaces_the_fall_only():
     assert changed[0] - kept[0] == pytest.approx(90.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["ga", "es"])
 def test_a_stopped_run_resumes_to_the_uninterrupted_population(tmp_path, method):
     config = tiny(method, generations=3)
@@ -135,6 +136,7 @@ def test_a_checkpoint_of_another_method_is_one_error(tmp_path):
         train_evolution(tiny("es", generations=2), tmp_path, log=lambda _: None)
 
 
+@pytest.mark.slow
 def test_the_saved_policy_acts_as_the_network_and_loads_as_the_ga_policy(tmp_path):
     evolution = Evolution(tiny("es"))
     policy = EvolvedPolicy(evolution.net, evolution.shipped)
@@ -153,6 +155,7 @@ def test_another_learners_model_is_one_error_line(other):
     assert str(path) in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_the_serial_population_equals_the_one_played_on_a_local_ray(tmp_path, monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     config = tiny("es", generations=2, eval_interval=0)
@@ -182,6 +185,7 @@ def ga_params(out, **extra):
     return [Parameter(k, value=v) for k, v in {**values, **extra}.items()]
 
 
+@pytest.mark.slow
 def test_the_trainer_evolves_logs_and_writes_a_loadable_model(ros, tmp_path):
     published = []
     trainer = ros.add(TrainerNode, parameter_overrides=ga_params(tmp_path / "ga"))

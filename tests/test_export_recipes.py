@@ -20,6 +20,7 @@ def observations(n: int = 64) -> np.ndarray:
     return np.random.default_rng(0).uniform(-1, 1, (n, 24)).astype(np.float32)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["TD3", "SAC", "PPO"])
 def test_a_stable_baselines3_model_exports_and_acts_as_predict(tmp_path, algorithm):
     import stable_baselines3
@@ -46,6 +47,7 @@ def _saved(model, folder: Path) -> Path:
     return folder / "walker.zip"
 
 
+@pytest.mark.slow
 def test_a_cleanrl_actor_exports_and_acts_as_itself(tmp_path):
     scope = run_recipe("cleanrl")
     actor = scope["Actor"](make_env())

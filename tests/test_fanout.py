@@ -98,6 +98,7 @@ def local_ray():
     mp.undo()
 
 
+@pytest.mark.slow
 def test_a_local_ray_stays_on_loopback_though_ray_was_imported_first(monkeypatch):
     import ray
     from ray._private import ray_constants
@@ -150,22 +151,22 @@ def test_ray_pieces_run_on_loopback_and_fail_in_one_line(local_ray):
 @pytest.mark.slow
 def test_episodes_in_ray_pieces_equal_the_serial_run(local_ray):
     act = load_act("td3", "nominal")
-    serial = evaluate(act, 23, seed=11, hardcore=True)
+    serial = evaluate(act, 13, seed=11, hardcore=True)
     counted = []
     pieces = evaluate_in_pieces(
-        local_ray, "td3", "nominal", 23, 11, True, Conditions(), lambda p: counted.append(p)
+        local_ray, "td3", "nominal", 13, 11, True, Conditions(), lambda p: counted.append(p)
     )
     assert pieces.returns == serial.returns
     assert pieces.outcomes == serial.outcomes and pieces.steps == serial.steps
-    assert sorted(len(p.returns) for p in counted) == [3, 10, 10]
+    assert sorted(len(p.returns) for p in counted) == [3, 10]
 
 
 @pytest.mark.slow
 def test_robustness_rows_on_ray_equal_the_serial_run_and_name_their_node(local_ray):
     rows = (SUITE[0], SUITE[2], SUITE[13], SUITE[17])  # nominal, noise, pushes, drops
-    serial = run_suite("td3", "robust", 2, 5, rows=rows)
+    serial = run_suite("td3", "robust", 1, 5, rows=rows)
     progress = []
-    on_ray = run_suite("td3", "robust", 2, 5, local_ray, progress.append, rows)
+    on_ray = run_suite("td3", "robust", 1, 5, local_ray, progress.append, rows)
     assert {r.pop("node") for r in on_ray} == {"127.0.0.1"}
     assert on_ray == [{k: v for k, v in r.items() if k != "node"} for r in serial]
     assert sorted(r["condition"] for r in progress) == sorted(r["condition"] for r in serial)

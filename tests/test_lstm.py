@@ -84,6 +84,7 @@ def lstm_model(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_the_trained_file_acts_the_same_in_process_and_through_ros(lstm_model, monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(next_domain_id()))
     model = lstm_model / "final.pt"
@@ -102,6 +103,7 @@ def test_a_file_of_the_other_td3_is_one_error(lstm_model):
         load_act("lstm", model_path("td3", "nominal"))
 
 
+@pytest.mark.slow
 def test_a_run_resumes_with_its_window_and_refuses_another(lstm_model, tmp_path):
     train(tmp_path, EnvSpec(memory=4), total_steps=150)
     resumed = train(tmp_path, EnvSpec(memory=4), total_steps=250)

@@ -110,6 +110,7 @@ def test_a_missing_or_unreadable_file_is_a_model_error(tmp_path, content):
         load_act("onnx", "")
 
 
+@pytest.mark.slow
 def test_stable_baselines3_trained_on_ros_env_runs_on_the_sim(tmp_path, ros):
     from stable_baselines3 import TD3 as SB3TD3
 

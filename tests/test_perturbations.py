@@ -292,6 +292,7 @@ def test_a_curriculum_widens_the_conditions_from_nominal():
     assert env.walker.in_force() == {}
 
 
+@pytest.mark.slow
 def test_robustness_suite_prints_a_row_per_level(capsys, tmp_path):
     plot = tmp_path / "robustness.png"
     argv = ["robustness", "--policy", "random", "--episodes", "1", "--jobs", "1"]
@@ -304,6 +305,7 @@ def test_robustness_suite_prints_a_row_per_level(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_robustness_targets_run_on_a_local_ray_as_in_one_process(capsys, monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     argv = ["robustness", "--policy", "random", "--episodes", "1", "--targets", "--json"]

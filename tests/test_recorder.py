@@ -150,6 +150,7 @@ assert all(p.wait_for_all_acked(Duration(seconds=20)) for p in pubs)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sim_time", [False, True])
 def test_a_run_started_once_the_recorder_is_ready_is_recorded_from_its_first_step(
     ros, tmp_path, sim_time

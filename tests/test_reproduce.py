@@ -2,9 +2,12 @@
 
 import json
 
+import pytest
+
 from walker_ros import cli
 
 
+@pytest.mark.slow
 def test_reproduce_prints_the_papers_tables_beside_ours(tmp_path, capsys):
     out = tmp_path / "repro"
     code = cli.main(

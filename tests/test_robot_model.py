@@ -160,6 +160,7 @@ def test_urdf_joints_give_the_same_transforms(model):
             np.testing.assert_allclose(tf.translation, joint.origin.xyz, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_tf_tree_follows_the_box2d_bodies_over_whole_episodes():
     """Base and link angles exactly; positions as far as Box2D's joints hold (its solver lets
     a joint's anchors drift apart, by up to decimetres right after a reset)."""
@@ -209,6 +210,7 @@ def test_lidar_rays_end_where_the_scan_says_in_lidar_link():
             np.testing.assert_allclose(hit, box2d(*ray.p2), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_markers_are_drawn_where_the_tf_tree_puts_the_bodies():
     """The hull marker is the hull polygon in base_link; each leg marker sits around its link
     and on the same side (y); the contact spheres at the feet."""

@@ -22,6 +22,7 @@ def test_passes_the_gymnasium_env_checker(ros_env):
     check_env(ros_env, skip_render_check=True)
 
 
+@pytest.mark.slow
 def test_equals_a_plain_env_with_the_same_seeds_and_actions(ros_env):
     """Seeding starts a fresh world (Box2D keeps state across resets), as a new env does."""
     rng = np.random.default_rng(0)

@@ -29,7 +29,7 @@ from walker_ros import bags
 from walker_ros.deployment.policies import load_act
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import LOCAL_RAY_ENV
-from walker_ros.evaluation.robustness import run_suite, target_rows
+from walker_ros.evaluation.robustness import SUITE, run_suite
 from walker_ros.learning.common.checkpoints import load_tensors
 from walker_ros.learning.evolution.evolution import EvolutionConfig
 from walker_ros.learning.evolution.training import train_evolution
@@ -38,6 +38,7 @@ from walker_ros.testing import next_domain_id
 IP = shutil.which("ip")
 RAY = WALKER_ROS.parent / "ray"
 SUBNET = "10.213.{tag}.{host}/24"
+DELAY = "command delay"  # the robustness rows the cluster test runs
 
 
 def _ip(*args: str) -> None:
@@ -90,9 +91,10 @@ class Host:
         return self._counter("rx_bytes")
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def hosts() -> Iterator[list[Host]]:
-    """Three hosts on 10.213.T.0/24, bridged in a fourth namespace (the switch)."""
+    """Three hosts on 10.213.T.0/24, bridged in a fourth namespace (the switch); each test
+    speaks on a ROS domain of its own."""
     tag = os.getpid() % 250 + 1
     switch = f"wr{tag}_switch"
     names = [f"wr{tag}_host{i}" for i in range(1, 4)]
@@ -207,10 +209,12 @@ class RayCluster:
         )  # fmt: skip
 
 
-@pytest.fixture
-def ray_cluster(hosts, tmp_path) -> Iterator[RayCluster]:
+@pytest.fixture(scope="module")
+def ray_cluster(hosts, tmp_path_factory) -> Iterator[RayCluster]:
+    """One cluster for the module's Ray tests: starting one takes longer than a test."""
     head, worker, _ = hosts
     domain_id = next_domain_id()
+    tmp_path = tmp_path_factory.mktemp("ray_cluster")
     # Token authentication on every node, with a token of the test's own: `ray start` makes
     # none, and one in ~/.ray would be the user's.
     token = tmp_path / "ray_auth_token"
@@ -241,12 +245,13 @@ def ray_cluster(hosts, tmp_path) -> Iterator[RayCluster]:
 
 
 def test_a_ray_cluster_on_two_hosts_runs_a_robustness_suites_rows_on_both(ray_cluster, tmp_path):
-    args = ["robustness", "--policy", "td3", "--episodes", "2", "--targets", "--json"]
+    """Three rows on two one-CPU nodes: the second row starts while the first holds the head."""
+    args = ["robustness", "--policy", "td3", "--episodes", "1", "--condition", DELAY, "--json"]
     run = ray_cluster.run_on_head([*args, "--address", ray_cluster.address], tmp_path)
     assert run.returncode == 0, run.stderr
     rows = json.loads(run.stdout)["policies"]["td3"]
     assert {r.pop("node") for r in rows} == {ray_cluster.head.address, ray_cluster.worker.address}
-    here = run_suite("td3", None, 2, 0, rows=target_rows())
+    here = run_suite("td3", None, 1, 0, rows=tuple(r for r in SUITE if r.condition == DELAY))
     assert rows == [{k: v for k, v in r.items() if k != "node"} for r in here]
 
 

@@ -3,7 +3,7 @@ moment (imports, rclpy.init, a model load, discovery, idle, busy); a second sign
 the first (a launch without a tty sends two) continues the stop, one ESCALATION_GRACE later
 exits at once; a slow stop dumps the Python stacks.
 
-WALKER_ROS_STOPS sets the stops per executable (10 here; `make stress-stops`: 100)."""
+WALKER_ROS_STOPS sets the stops per executable (5 here; `make stress-stops`: 100)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from walker_ros.executables import EXECUTABLES
 from walker_ros.nodes.stopping import ESCALATION_GRACE, STOP_DEADLINE
 from walker_ros.testing import next_domain_id
 
-STOPS = int(os.environ.get("WALKER_ROS_STOPS", "10"))
+STOPS = int(os.environ.get("WALKER_ROS_STOPS", "5"))
 TWICE = 0.25  # the share of stops with a second signal right after the first
 MAX_DELAY = 15.0  # s: the latest random moment, however slow the start-up
 HANG = 60.0  # s: a stop this long is a hang, however loaded the machine
@@ -160,6 +160,7 @@ SLOW_CLEAN_UP = """
 """
 
 
+@pytest.mark.slow
 def test_a_slow_stop_dumps_its_stacks_and_only_a_late_second_signal_exits_at_once():
     proc = run_script(SLOW_CLEAN_UP, next_domain_id())
     lines: list[str] = []

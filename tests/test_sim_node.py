@@ -202,6 +202,7 @@ def test_policy_started_before_or_after_the_sim_gets_going(ros, policy_first):
     assert ros.spin_until(lambda: len(listener.rewards) > 100, timeout=20)
 
 
+@pytest.mark.slow
 def test_a_killed_and_restarted_sim_gets_the_running_policy_going_again(ros):
     """The sim process dies mid-episode (SIGKILL) and a new sim, whose stamps start over,
     takes its place: the policy that kept running answers it."""
@@ -291,6 +292,7 @@ def test_bad_conditions_are_a_startup_error(ros, name, value):
         ros.add(SimNode, parameter_overrides=lockstep(**{name: value}))
 
 
+@pytest.mark.slow
 def test_the_episode_message_says_which_conditions_were_in_force(ros):
     conditions = {"perturb.motor_strength": [0.7, 0.9], "perturb.command_delay": 1}
     sim = ros.add(SimNode, parameter_overrides=lockstep(**conditions))

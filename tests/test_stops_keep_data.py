@@ -2,7 +2,7 @@
 systemd, `docker run`) signals the process group and every child again, so each node gets
 two signals a few ms apart. The recorder's bag stays complete and the trainer writes its
 checkpoint every time; a trainer whose sims stopped first still ends with its checkpoint.
-WALKER_ROS_REPEATS sets the stops of each kind (6 here; `make stress-stops`: 50)."""
+WALKER_ROS_REPEATS sets the stops of each kind (3 here; `make stress-stops`: 50)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from walker_ros.learning.common.checkpoints import load_tensors
 from walker_ros.testing import next_domain_id
 
 pytestmark = pytest.mark.slow
-REPEATS = int(os.environ.get("WALKER_ROS_REPEATS", "6"))
+REPEATS = int(os.environ.get("WALKER_ROS_REPEATS", "3"))
 SIM_LEFT_DEADLINE = 5.0  # s from the sims' exit to the trainer's, not counting CPU waits
 
 

@@ -85,6 +85,7 @@ def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
     assert json.loads((out / "config.json").read_text())["td3"]["buffer_size"] == 200
 
 
+@pytest.mark.slow
 def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path):
     out = tmp_path / "run"
     trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, snapshot_interval=100))
@@ -107,6 +108,7 @@ def test_snapshots_keep_the_actor_and_its_average_at_each_interval(ros, tmp_path
     assert record["decisions"] == record["env_steps"] == 200 and record["wall_s"] > 0
 
 
+@pytest.mark.slow
 def test_stop_request_checkpoints_and_returns(ros, tmp_path):
     out = tmp_path / "run"
     trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out, total_steps=100_000))
@@ -127,6 +129,7 @@ def test_a_lost_sim_is_exit_1_unless_a_stop_was_asked(ros, tmp_path, monkeypatch
     assert train_until_done(trainer, lambda: asked) == code
 
 
+@pytest.mark.slow
 def test_ros_source_drives_several_sims_like_a_vector_env(ros, tmp_path):
     for ns in ("/w1", "/w2"):
         ros.add(SimNode, namespace=ns, parameter_overrides=params(mode="lockstep"))
@@ -237,6 +240,7 @@ def test_bad_parameters_are_startup_errors(ros):
         ros.add(TrainerNode, parameter_overrides=params(unfallen_replay=1.5))
 
 
+@pytest.mark.slow
 def test_the_trained_model_keeps_the_action_repeat_it_learned_with(ros, tmp_path):
     out = tmp_path / "run"
     overrides = tiny_td3(
@@ -261,6 +265,7 @@ def test_the_recipe_gives_the_defaults_and_parameters_override_them(ros):
             ros.add(TrainerNode, parameter_overrides=params(**bad))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("parallel", [True, False])
 def test_a_target_return_stops_the_run_once_a_check_confirms_it(ros, tmp_path, parallel):
     out = tmp_path / "run"
