@@ -6,7 +6,7 @@ updates, so the compiled graphs are built) over the time they took. Compiling is
 own. Not a test.
 
 Usage: python bench/recipe_speed.py [--steps 3000] [--recipes classic fast]
-           [--precisions fp32 bf16] [--no-compile]
+           [--precisions fp32 bf16] [--no-compile] [--learning-starts 2000] [--warm 300]
 """
 
 from __future__ import annotations
@@ -45,9 +45,11 @@ def steps_per_s(
     steps: int,
     compiled: bool = False,
     layer_norm: bool | None = None,
+    learning_starts: int = LEARNING_STARTS,
+    warm: int = WARM,
 ) -> float:
     """Env steps/s of one run while it learns: its updates (one per env step) past the first
-    WARM, timed as they finish (the bench wraps TD3.update to take the time)."""
+    `warm`, timed as they finish (the bench wraps TD3.update to take the time)."""
     stamps: list[float] = []
     update = TD3.update
 
@@ -58,7 +60,7 @@ def steps_per_s(
 
     with tempfile.TemporaryDirectory() as out:
         cfg = TrainConfig(
-            total_steps=LEARNING_STARTS + WARM + steps,
+            total_steps=learning_starts + warm + steps,
             out_dir=out,
             eval_interval=0,
             checkpoint_interval=10**9,
@@ -68,11 +70,11 @@ def steps_per_s(
         )
         TD3.update = timed_update
         try:
-            agent_cfg = agent_config(recipe, layer_norm=layer_norm)
+            agent_cfg = agent_config(recipe, learning_starts, layer_norm)
             train_td3(EnvSpec(), cfg, agent_cfg, log=lambda _: None)
         finally:
             TD3.update = update
-    timed = stamps[WARM:]
+    timed = stamps[warm:]
     return (len(timed) - 1) / (timed[-1] - timed[0])
 
 
@@ -105,6 +107,8 @@ def main() -> None:
     parser.add_argument("--recipes", nargs="+", default=["classic", "fast"], choices=RECIPES)
     parser.add_argument("--precisions", nargs="+", default=["fp32", "bf16"])
     parser.add_argument("--no-compile", action="store_true", help="eager updates only")
+    parser.add_argument("--learning-starts", type=int, default=LEARNING_STARTS, help="random steps")
+    parser.add_argument("--warm", type=int, default=WARM, help="updates before the timed ones")
     args = parser.parse_args()
     compiles = [False] if args.no_compile or cpp_compiler() is None else [False, True]
     print(f"CPU: {cpu_name()} (native bf16: {native_bf16()}); one torch thread")
@@ -120,7 +124,10 @@ def main() -> None:
             steps = args.steps if precision == "fp32" or native_bf16() else args.steps // 10
             for compiled in compiles:
                 for in_worker in (False, True):
-                    rate = steps_per_s(recipe, precision, in_worker, steps, compiled, layer_norm)
+                    rate = steps_per_s(
+                        recipe, precision, in_worker, steps, compiled, layer_norm,
+                        args.learning_starts, args.warm,
+                    )  # fmt: skip
                     updates = "compiled" if compiled else "eager"
                     rows.append((name, precision, updates, "worker" if in_worker else "inline"))
                     rows[-1] += (rate,)

@@ -407,7 +407,10 @@ BENCHES = {
     ),
     "recipe_speed": Bench(
         ["--precisions", *PRECISIONS],
-        ["--steps", "200", "--recipes", "fast", "--precisions", "fp32"],
+        [
+            *("--steps", "200", "--recipes", "fast", "--precisions", "fp32"),
+            *("--learning-starts", "200", "--warm", "20"),
+        ],
         recipe_speed_rows,
     ),
     "recorder": Bench([], ["--seconds", "1", "--rounds", "1"], recorder_rows),

@@ -3,6 +3,8 @@ pytest plugin, walker_ros.testing, as for any user of walker_ros."""
 
 import os
 
+import pytest
+
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -11,3 +13,10 @@ def pytest_collection_modifyitems(items):
     """Slow tests first: pytest-xdist hands tests out in this order, so the suite's last
     minutes are short tests on every worker, not one long test on one."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_in_the_session_folder(tmp_path_factory):
+    """Stable-Baselines3 makes a log folder per learn() call, in /tmp unless SB3_LOGDIR says
+    where: the tests' (and their subprocesses') go under pytest's own temporary folder."""
+    os.environ.setdefault("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3_logs")))

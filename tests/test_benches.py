@@ -29,7 +29,10 @@ SMOKE = {
     "lockstep.py": (["--seconds", "1"], "1-process ceiling"),
     "memory_speed.py": (["--updates", "5", "--memories", "0", "6", "--no-compile"], "ratios:"),
     "recipe_speed.py": (
-        ["--steps", "200", "--recipes", "fast", "--precisions", "fp32", "--no-compile"],
+        [
+            *("--steps", "200", "--recipes", "fast", "--precisions", "fp32", "--no-compile"),
+            *("--learning-starts", "200", "--warm", "20"),
+        ],
         "fast-noLN",
     ),
     "recorder.py": (["--seconds", "1", "--rounds", "1"], "messages in the bags"),

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from walker_ros import policy_node
+from walker_ros.deployment.models import model_path
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.nodes.policy import PolicyNode
 from walker_ros.nodes.spin import StartupError
@@ -108,8 +109,9 @@ def test_a_repeated_observation_is_answered_again_only_where_the_answer_may_be_l
     assert node.steps == 5
 
 
-def test_td3_runs_the_robust_model_unless_told_otherwise(ros):
-    """The robust model is better on every row of the suite, nominal included (docs/models.md)."""
+def test_td3_runs_the_robust_model_unless_told_otherwise(ros, capfd):
+    """The robust model is better on every row of the suite, nominal included (docs/models.md);
+    the console names the file a shipped name stands for."""
     from walker_ros.nodes.policy import policy_act
 
     default = ros.add(PolicyNode, "td3_policy", policy_act("td3"))
@@ -117,6 +119,7 @@ def test_td3_runs_the_robust_model_unless_told_otherwise(ros):
     nominal = [Parameter("model", value="nominal")]
     chosen = ros.add(PolicyNode, "nominal_policy", policy_act("td3"), parameter_overrides=nominal)
     assert chosen.get_parameter("model").value == "nominal"
+    assert f"td3 policy from {model_path('td3', 'nominal')}" in capfd.readouterr().err
     assert cli_default_policy() == "td3"
 
 

@@ -239,8 +239,14 @@ def ray_cluster(hosts, tmp_path_factory) -> Iterator[RayCluster]:
         assert nodes[1].wait_for("Ray runtime started", 90), nodes[1].output()
         yield RayCluster(head, worker, address, env, domain_id)
     finally:
+        for node in nodes:  # `ray start --block` stops its node's processes: both at once
+            node.proc.terminate()
         for node in nodes:
-            node.stop(signal.SIGTERM)  # `ray start --block` stops its node's processes
+            try:
+                node.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                node.proc.kill()
+                node.proc.wait()
         shutil.rmtree(temp_dir, ignore_errors=True)
 
 

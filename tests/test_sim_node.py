@@ -167,12 +167,12 @@ def test_thousands_of_resets_in_a_row(ros):
     for _ in range(100):
         sim.reset_episode()
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    for _ in range(3_000):
+    for _ in range(2_000):
         sim.reset_episode()
     grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss_before) / 1024
-    assert sim.episode_index == 3_100
+    assert sim.episode_index == 2_100
     assert np.isfinite(contract.to_observation(published(sim))).all()
-    assert grown_mib < 15, f"memory grew {grown_mib:.0f} MiB over 3,000 resets"
+    assert grown_mib < 10, f"memory grew {grown_mib:.0f} MiB over 2,000 resets"  # 5 KiB each
     sim.command_step(np.zeros(4, dtype=np.float32))  # and the last episode still steps
     assert sim.sim.episode_steps == 1
 
@@ -332,3 +332,8 @@ def test_the_console_shows_the_seed_and_each_episode(ros, capfd):
     err = capfd.readouterr().err
     assert "sim ready: mode=lockstep, seed=3" in err and "seed=None" not in err
     assert "episode 0: return " in err
+    fresh = ros.add_sim("/fresh")
+    fresh.reset_episode()  # before any step, as a trainer's first reset: no line to read
+    fresh.reset_episode()
+    assert fresh.episode_index == 2
+    assert "0 steps" not in capfd.readouterr().err

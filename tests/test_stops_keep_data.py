@@ -150,6 +150,7 @@ def test_two_signals_to_the_genetic_algorithm_keep_its_population(tmp_path, jobs
     domain_id = next_domain_id()
     out = tmp_path / "ga"
     params = [f"output:={out}", "algorithm:=ga", f"jobs:={jobs}", "ga.eval_interval:=0"]
+    params += ["ga.population:=16", "ga.elite:=4"]  # generations of a second, not of five
     args = ["trainer", "--ros-args", *[arg for p in params for arg in ("-p", p)]]
     for run in range(3):
         trainer = Process(args, domain_id, tmp_path)

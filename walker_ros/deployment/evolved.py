@@ -4,12 +4,12 @@ runs it without the learner (walker_ros.learning.evolution). No ROS."""
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from walker_ros.deployment.npz import write_npz
 from walker_ros.errors import ModelError
 
 FORMAT = "walker_ros.evolved/1"  # the deployed file's kind, checked on load
@@ -63,7 +63,7 @@ class EvolvedPolicy:
     def save(self, path: str | Path, **record) -> None:
         """An npz with the layout, the parameters and `record` (JSON), written atomically."""
         meta = json.dumps({"format": FORMAT, "sizes": self.net.sizes, **record})
-        atomic_savez(Path(path), params=self.params, meta=np.array(meta))
+        write_npz(Path(path), {"params": self.params, "meta": np.array(meta)})
 
     @staticmethod
     def record(path: str | Path) -> dict:
@@ -89,9 +89,3 @@ class EvolvedPolicy:
             return cls(TanhNet(sizes[0], sizes[-1], tuple(sizes[1:-1])), params)
         except ValueError as err:
             raise ModelError(f"{path}: {err}") from None
-
-
-def atomic_savez(path: Path, **arrays) -> None:
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)

@@ -13,7 +13,6 @@ agent), on the same float32 weights: a `.npz` acts bit for bit as its `.pt`.
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from walker_ros.contract import Act
+from walker_ros.deployment.npz import write_npz
 from walker_ros.deployment.torch_files import load_tensors
 from walker_ros.errors import ModelError
 from walker_ros.robot.action_repeat import RepeatAct
@@ -195,14 +195,7 @@ class DeployedPolicy:
     def save(self, path: str | Path) -> Path:
         """Write the `.npz` atomically: a crash leaves the old file or the new one."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        try:
-            with tmp.open("wb") as file:
-                np.savez(file, meta=np.array(json.dumps(self.meta)), **self.weights)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        write_npz(path, {"meta": np.array(json.dumps(self.meta)), **self.weights})
         return path
 
     @classmethod

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import bisect
 import json
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from walker_ros.contract import ACT_DIM, OBS_DIM, Act
+from walker_ros.deployment.npz import read_npz
 from walker_ros.errors import ModelError
 
 QLEARNING_FORMAT = "walker_ros.tabular.qlearning/1"
@@ -170,31 +170,3 @@ def load_tabular(path: str | Path, fmt: str) -> Act:
     except (KeyError, TypeError, ValueError) as err:
         raise ModelError(f"{path}: model does not match {LEARNERS[fmt]}: {err}") from None
     return TabularPolicy(discretizer, actions, greedy_values(fmt, tables))
-
-
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write arrays to `path` through a temporary file and os.replace."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with tmp.open("wb") as file:
-            np.savez(file, **arrays)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def read_npz(path: Path, kind: str) -> dict[str, np.ndarray]:
-    """Every array of an `.npz` read with `allow_pickle=False`; ModelError (one line) if not."""
-    if not path.is_file():
-        raise ModelError(f"{path}: {kind} file not found")
-    try:
-        loaded = np.load(path, allow_pickle=False)
-        if not isinstance(loaded, np.lib.npyio.NpzFile):
-            raise ModelError(f"{path}: not an .npz {kind} file")
-        with loaded:
-            return {name: loaded[name] for name in loaded.files}
-    except ModelError:
-        raise
-    except Exception as err:  # zipfile, OSError, ValueError (pickled arrays), ...
-        raise ModelError(f"{path}: cannot read {kind} file ({type(err).__name__})") from None

@@ -14,7 +14,7 @@ from std_msgs.msg import Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.contract import Act
-from walker_ros.deployment.models import SHIPPED, default_model
+from walker_ros.deployment.models import SHIPPED, default_model, model_path
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.nodes import stopping
@@ -227,8 +227,9 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
                 act = load_act(policy, model, seed)
         except ModelError as err:
             raise StartupError(str(err)) from None
-        if model:
-            node.get_logger().info(f"{policy} policy from {model}")
+        if model:  # the file itself, where the parameter is a shipped name
+            shown = model if model.endswith(".onnx") else model_path(policy, model)
+            node.get_logger().info(f"{policy} policy from {shown}")
         return act
 
     return make_act

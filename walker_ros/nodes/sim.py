@@ -232,6 +232,8 @@ class SimNode(Node):
             fell_at,
         )
         self.episode_pub.publish(contract.episode_message(summary, self.stamp))
+        if not summary.steps:  # reset before a step (a trainer's first reset): nothing to say
+            return
         # A console is how a launch user sees progress. Lockstep sims serve a learner or an
         # evaluation, which log their own, at hundreds of episodes a minute: throttled there.
         self.get_logger().info(

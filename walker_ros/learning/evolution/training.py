@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from walker_ros.deployment.evolved import EvolvedPolicy, atomic_savez
+from walker_ros.deployment.evolved import EvolvedPolicy
+from walker_ros.deployment.npz import write_npz
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout, this_node
@@ -122,7 +123,7 @@ def train_evolution(
                 generation = evolution.step(fitness)
             except _Stopped:
                 break
-            atomic_savez(checkpoint, **evolution.state())
+            write_npz(checkpoint, evolution.state())
             wall = wall_before + time.perf_counter() - start
             row = {
                 "generation": generation.index,

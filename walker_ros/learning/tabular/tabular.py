@@ -19,15 +19,14 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from walker_ros.deployment.npz import read_npz, write_npz
 from walker_ros.deployment.tabular import (
     MONTE_CARLO_FORMAT,
     QLEARNING_FORMAT,
     Discretizer,
     check_actions,
     check_format,
-    read_npz,
     read_tables,
-    write_npz,
 )
 from walker_ros.errors import ModelError
 from walker_ros.robot.walker_env import EnvUnavailable, Stopped
@@ -390,10 +389,11 @@ def _train(
     env: gym.Env,
     play: Callable[[Any, gym.Env, np.ndarray, float], dict[str, Any]],
     on_episode: EpisodeCallback | None,
-    checkpoint: str | Path | None,
-    checkpoint_interval: int,
-    should_stop: StopCheck,
-    log: Callable[[str], None],
+    *,
+    checkpoint: str | Path | None = None,
+    checkpoint_interval: int = 50,
+    should_stop: StopCheck = lambda: False,
+    log: Callable[[str], None] = print,
 ) -> Any:
     """The episode loop of both learners. With `checkpoint`, training resumes from that file
     when it exists and rewrites it every `checkpoint_interval` episodes and when it ends, a
@@ -437,24 +437,12 @@ def train_qlearning(
     *,
     discretizer: Discretizer | None = None,
     actions: np.ndarray | None = None,
-    checkpoint: str | Path | None = None,
-    checkpoint_interval: int = 50,
-    should_stop: StopCheck = lambda: False,
-    log: Callable[[str], None] = print,
+    **training: Any,
 ) -> QLearning:
-    """Train Q-learning online for `config.episodes` epsilon-greedy episodes of `env`,
-    checkpointing and resuming as `_train` says."""
+    """Train Q-learning online for `config.episodes` epsilon-greedy episodes of `env`;
+    `training` (checkpoint, checkpoint_interval, should_stop, log) as `_train` takes it."""
     agent = QLearning(config, discretizer, actions)
-    return _train(
-        agent,
-        env,
-        _qlearning_episode,
-        on_episode,
-        checkpoint,
-        checkpoint_interval,
-        should_stop,
-        log,
-    )
+    return _train(agent, env, _qlearning_episode, on_episode, **training)
 
 
 def train_monte_carlo(
@@ -464,25 +452,13 @@ def train_monte_carlo(
     *,
     discretizer: Discretizer | None = None,
     actions: np.ndarray | None = None,
-    checkpoint: str | Path | None = None,
-    checkpoint_interval: int = 50,
-    should_stop: StopCheck = lambda: False,
-    log: Callable[[str], None] = print,
+    **training: Any,
 ) -> MonteCarlo:
-    """Train Monte Carlo control for `config.episodes` epsilon-greedy episodes of `env`,
-    checkpointing and resuming as `_train` says.
+    """Train Monte Carlo control for `config.episodes` epsilon-greedy episodes of `env`;
+    `training` as train_qlearning's.
 
     Episode 0 with epsilon_start 1.0 is the paper's random exploration; each finished episode
     adds its returns to the averages, and the policy is greedy on them from then on.
     """
     agent = MonteCarlo(config, discretizer, actions)
-    return _train(
-        agent,
-        env,
-        _monte_carlo_episode,
-        on_episode,
-        checkpoint,
-        checkpoint_interval,
-        should_stop,
-        log,
-    )
+    return _train(agent, env, _monte_carlo_episode, on_episode, **training)

@@ -167,6 +167,7 @@ def run_search(
                 scheduler=scheduler,
                 num_samples=s["samples"],
                 search_alg=BasicVariantGenerator(random_state=s["search_seed"]),
+                reuse_actors=True,  # a trial process imports torch once, not once a trial
             ),
             run_config=tune.RunConfig(name="tune", storage_path=str(out / "ray"), verbose=0),
         )
