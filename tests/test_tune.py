@@ -10,6 +10,7 @@ import rclpy
 import yaml
 
 from walker_ros import cli
+from walker_ros.learning.td3 import tune as tune_module
 from walker_ros.learning.td3.tune import SearchError, read_search
 from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.testing import next_domain_id
@@ -73,10 +74,12 @@ def test_four_tiny_trials_under_asha_give_a_table_and_the_trainers_params(
     tmp_path, capsys, monkeypatch
 ):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setattr(tune_module, "PROGRESS_EVERY_S", 0.0)  # a progress line every step
     space = tmp_path / "space.yaml"
     space.write_text(TINY)
     out = tmp_path / "out"
     assert cli.main(["tune", "--space", str(space), "--out", str(out), "--jobs", "1"]) == 0
+    printed = capsys.readouterr()
     with open(out / "results.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4
@@ -88,8 +91,18 @@ def test_four_tiny_trials_under_asha_give_a_table_and_the_trainers_params(
     # The best: of those that went furthest, the highest last evaluation.
     best = max(rows, key=lambda r: (int(r["last_step"]), float(r["eval_mean"])))
     assert best["status"] == "completed"
-    table = [line for line in capsys.readouterr().out.splitlines() if ": eval " in line]
+    table = [line for line in printed.out.splitlines() if ": eval " in line]
     assert len(table) == 4 and table[0].startswith(f"{best['trial']}: eval")
+    # While it runs: the TensorBoard folder under --out, each trial as it ends, and progress.
+    err = printed.err
+    assert f"TensorBoard: tensorboard --logdir {out.resolve() / 'ray' / 'tune'}" in err
+    assert "--logdir" not in printed.out  # Tune's header named its temporary folder
+    assert list((out / "ray" / "tune").glob("*/events.out.tfevents.*"))
+    ended = [line for line in err.splitlines() if line.startswith("tune: trial ")]
+    assert sorted(line.split(", ")[1].split(":")[0] for line in ended) == sorted(
+        r["status"] for r in rows
+    )
+    assert any(" trials ended, 1 running" in line for line in err.splitlines())
 
     params = yaml.safe_load((out / "best.yaml").read_text())["trainer"]["ros__parameters"]
     assert params["actor_lr"] == pytest.approx(float(best["param.actor_lr"]))

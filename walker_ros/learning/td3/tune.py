@@ -15,6 +15,7 @@ import csv
 import dataclasses
 import os
 import sys
+import time
 from pathlib import Path
 
 import yaml
@@ -138,10 +139,72 @@ def run_trial(params: dict, settings: dict, root: str) -> None:
     train_td3(env(), cfg, agent_cfg, log=lambda line: None, on_eval=report)
 
 
+def status_of(step: int | None, total_steps: int, error: BaseException | None = None) -> str:
+    """A trial's end: an error, stopped by ASHA before the last step, or completed."""
+    if error is not None:
+        return f"error: {type(error).__name__}"
+    return "stopped by ASHA" if (step or 0) < total_steps else "completed"
+
+
+def params_text(config: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in config.items())
+
+
+PROGRESS_EVERY_S = 60.0  # a line of progress while trials run
+
+
+def progress_callback(total_steps: int, samples: int):
+    """A Ray Tune callback that prints (to stderr) each trial as it ends and a line a minute."""
+    from ray import tune
+
+    class Progress(tune.Callback):
+        def __init__(self):
+            self.started = self.said = time.monotonic()
+            self.ended = 0
+
+        def _ended(self, trial, failed: bool = False) -> None:
+            self.ended += 1
+            result = trial.last_result or {}
+            step, mean = result.get("step"), result.get(METRIC)
+            status = "failed" if failed else status_of(step, total_steps)
+            score = "-" if mean is None else f"{mean:.1f}"
+            print(
+                f"tune: trial {trial.trial_id} ended ({self.ended} of {samples}): eval "
+                f"{score} at step {step}, {status}: {params_text(trial.config)}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+        def on_trial_complete(self, iteration, trials, trial, **info):
+            self._ended(trial)
+
+        def on_trial_error(self, iteration, trials, trial, **info):
+            self._ended(trial, failed=True)
+
+        def on_step_end(self, iteration, trials, **info):
+            now = time.monotonic()
+            if now - self.said < PROGRESS_EVERY_S:
+                return
+            self.said = now
+            running = sum(t.status == "RUNNING" for t in trials)
+            scored = [t.last_result for t in trials if (t.last_result or {}).get(METRIC)]
+            best = max(scored, key=lambda r: (r["step"], r[METRIC]), default=None)
+            lead = "" if best is None else f"; ahead: {best[METRIC]:.1f} at step {best['step']}"
+            print(
+                f"tune: {(now - self.started) / 60:.1f} min, {self.ended} of {samples} trials "
+                f"ended, {running} running{lead}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    return Progress()
+
+
 def run_search(
     search: Search, out: Path, jobs: int, address: str | None = None
 ) -> tuple[list[dict], dict]:
-    """Run the trials; (a row per trial, the best trial's row)."""
+    """Run the trials; (a row per trial, the best trial's row). The trials' TensorBoard logs
+    (Ray Tune's) are under OUT/ray/tune."""
     from walker_ros.evaluation.fanout import Fanout
 
     s = search.settings
@@ -169,18 +232,27 @@ def run_search(
                 search_alg=BasicVariantGenerator(random_state=s["search_seed"]),
                 reuse_actors=True,  # a trial process imports torch once, not once a trial
             ),
-            run_config=tune.RunConfig(name="tune", storage_path=str(out / "ray"), verbose=0),
+            run_config=tune.RunConfig(
+                name="tune",
+                storage_path=str(out / "ray"),
+                verbose=0,
+                callbacks=[progress_callback(s["total_steps"], s["samples"])],
+            ),
         )
-        grid = tuner.fit()
+        print(f"TensorBoard: tensorboard --logdir {out / 'ray' / 'tune'}", file=sys.stderr)
+        # Tune's own header would name its temporary staging folder as the TensorBoard one;
+        # its older output engine at verbose=0 prints none.
+        chosen = "RAY_AIR_NEW_OUTPUT" in os.environ  # the user's choice stands
+        os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
+        try:
+            grid = tuner.fit()
+        finally:
+            if not chosen:
+                del os.environ["RAY_AIR_NEW_OUTPUT"]
     rows = []
     for result in grid:
         metrics = result.metrics or {}
-        if result.error:
-            status = f"error: {type(result.error).__name__}"
-        elif metrics.get("step", 0) < s["total_steps"]:
-            status = "stopped by ASHA"
-        else:
-            status = "completed"
+        status = status_of(metrics.get("step"), s["total_steps"], result.error)
         rows.append(
             {
                 "trial": metrics.get("trial_id", ""),
@@ -265,7 +337,7 @@ def main(args: argparse.Namespace) -> int:
         writer.writerows(rows)
     (out / "best.yaml").write_text(best_params_file(search, best, out))
     for row in sorted(rows, key=lambda r: rank(r) if r[METRIC] is not None else (-1, 0.0))[::-1]:
-        params = ", ".join(f"{k[6:]}={v}" for k, v in row.items() if k.startswith("param."))
+        params = params_text({k[6:]: v for k, v in row.items() if k.startswith("param.")})
         mean = "-" if row[METRIC] is None else f"{row[METRIC]:.1f}"
         print(f"{row['trial']}: eval {mean} at step {row['last_step']}, {row['status']}: {params}")
     print(f"results: {out / 'results.csv'}; best: {out / 'best.yaml'}")
