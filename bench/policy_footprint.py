@@ -23,6 +23,9 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 import rclpy
 from std_msgs.msg import Float64MultiArray
 
+sys.path.insert(0, str(Path(__file__).parent))
+from soak import rss_mib
+
 from walker_ros import contract
 from walker_ros.executables import EXECUTABLES
 from walker_ros.learning.common.hardware import cpu_name
@@ -30,13 +33,6 @@ from walker_ros.learning.common.hardware import cpu_name
 DOMAIN_ID = int(os.environ.get("ROS_DOMAIN_ID", "93"))  # the caller's, else one of its own
 WALKER_ROS = str(Path(sys.executable).with_name("walker-ros"))
 POLICIES = [name.removesuffix("_policy") for name in EXECUTABLES if name.endswith("_policy")]
-
-
-def rss_mib(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 class Node:
