@@ -157,6 +157,9 @@ def progress_callback(total_steps: int, samples: int):
     """A Ray Tune callback that prints (to stderr) each trial as it ends and a line a minute."""
     from ray import tune
 
+    def say(text: str) -> None:
+        print(f"tune: {text}", file=sys.stderr, flush=True)
+
     class Progress(tune.Callback):
         def __init__(self):
             self.started = self.said = time.monotonic()
@@ -168,11 +171,9 @@ def progress_callback(total_steps: int, samples: int):
             step, mean = result.get("step"), result.get(METRIC)
             status = "failed" if failed else status_of(step, total_steps)
             score = "-" if mean is None else f"{mean:.1f}"
-            print(
-                f"tune: trial {trial.trial_id} ended ({self.ended} of {samples}): eval "
-                f"{score} at step {step}, {status}: {params_text(trial.config)}",
-                file=sys.stderr,
-                flush=True,
+            say(
+                f"trial {trial.trial_id} ended ({self.ended} of {samples}): eval {score} at "
+                f"step {step}, {status}: {params_text(trial.config)}"
             )
 
         def on_trial_complete(self, iteration, trials, trial, **info):
@@ -187,15 +188,13 @@ def progress_callback(total_steps: int, samples: int):
                 return
             self.said = now
             running = sum(t.status == "RUNNING" for t in trials)
-            scored = [t.last_result for t in trials if (t.last_result or {}).get(METRIC)]
+            scored = [
+                t.last_result for t in trials if (t.last_result or {}).get(METRIC) is not None
+            ]
             best = max(scored, key=lambda r: (r["step"], r[METRIC]), default=None)
             lead = "" if best is None else f"; ahead: {best[METRIC]:.1f} at step {best['step']}"
-            print(
-                f"tune: {(now - self.started) / 60:.1f} min, {self.ended} of {samples} trials "
-                f"ended, {running} running{lead}",
-                file=sys.stderr,
-                flush=True,
-            )
+            minutes = f"{(now - self.started) / 60:.1f} min"
+            say(f"{minutes}, {self.ended} of {samples} trials ended, {running} running{lead}")
 
     return Progress()
 
