@@ -47,7 +47,7 @@ def rows(path):
 
 
 @pytest.mark.slow
-def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
+def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path, capfd):
     out = tmp_path / "run"
     trainer = ros.add(TrainerNode, parameter_overrides=tiny_td3(out))
     progress = []
@@ -56,6 +56,8 @@ def test_local_td3_logs_checkpoints_and_resumes(ros, tmp_path):
     )
     model = trainer.train(lambda: False)
     assert TD3.load_policy(model).predict(make_obs()).shape == (4,)
+    said = f"model written to {model}; policy nodes run {model.with_suffix('.npz')}"
+    assert said in capfd.readouterr().err
     first = rows(out / "episodes.csv")
     assert first and int(first[-1]["step"]) <= 300
     assert [r["step"] for r in rows(out / "evals.csv")] == ["150", "300"]

@@ -418,7 +418,10 @@ class TrainerNode(Node):
             finally:
                 for env in envs:
                     env.close()
-        if model.exists():
+        deployed = model.with_suffix(".npz")
+        if model.exists() and deployed.exists() and deployed != model:
+            self.get_logger().info(f"model written to {model}; policy nodes run {deployed}")
+        elif model.exists():
             self.get_logger().info(f"model written to {model}")
         else:
             self.get_logger().warning("stopped before the first evaluation: no model yet")
