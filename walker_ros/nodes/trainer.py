@@ -405,8 +405,8 @@ class TrainerNode(Node):
         if self.algorithm == "ga":
             return self._train_ga(out, stopped)
         if self.algorithm == "dqn":
-            return self._train_dqn(out, stopped)
-        if self.algorithm in TD3_LEARNERS and self.source == "local":  # built where it runs
+            model = self._train_dqn(out, stopped)
+        elif self.algorithm in TD3_LEARNERS and self.source == "local":  # built where it runs
             model = self._train_td3(self.env_spec(), out, stopped)
         else:
             envs = self.make_envs(stopped)
