@@ -422,7 +422,8 @@ BENCHES = {
         ["--seeds", "0", "--out", "{work}/runs", "--plot", "{work}/curve.png"],
         [
             *("--seeds", "0", "--max-steps", "300", "--out", "{work}/runs"),
-            *("--peer-steps", "70", "--speed-steps", "200", "--plot", "{work}/curve.png"),
+            *("--peer-steps", "70", "--peers", "SB3 TD3", "--speed-steps", "100"),
+            *("--speed-starts", "200", "--speed-warm", "20", "--plot", "{work}/curve.png"),
         ],
         time_to_solve_rows,
         results=(0, 1),  # 1: the median seed missed the goal, or did not solve

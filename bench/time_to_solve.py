@@ -21,6 +21,7 @@ each (the learner and its collector), every seed's folder on the node that ran i
 Usage: python bench/time_to_solve.py [--seeds 0 1 2] [--recipe fast] [--max-steps 600000]
            [--out runs/time_to_solve] [--plot docs/time_to_solve.png] [--json FILE]
            [--peer-steps 1500] [--peers "SB3 TD3" "SBX TD3" "SBX SAC"] [--eager] [--jobs 1]
+           [--speed-steps 3000] [--speed-starts 2000] [--speed-warm 300]
            [--address HOST:PORT]
 """
 
@@ -40,7 +41,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from recipe_speed import steps_per_s
+from recipe_speed import LEARNING_STARTS, WARM, steps_per_s
 from stable_baselines3.common.noise import NormalActionNoise
 from td3_speed import stable_baselines3
 
@@ -101,10 +102,13 @@ def sbx_steps_per_s(algorithm: str, steps: int, warmup: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def fast_eager_steps_per_s(steps: int) -> float:
+def fast_eager_steps_per_s(speed: tuple[int, int, int]) -> float:
     """The baseline's speed: the fast recipe with worker collection, eager updates and plain
-    critics."""
-    return steps_per_s("fast", "fp32", in_worker=True, steps=steps, layer_norm=False)
+    critics. `speed`: timed steps, random steps before them, untimed updates."""
+    steps, learning_starts, warm = speed
+    return steps_per_s(
+        "fast", "fp32", True, steps, layer_norm=False, learning_starts=learning_starts, warm=warm
+    )
 
 
 def one_thread() -> None:
@@ -120,12 +124,12 @@ def in_own_process(fn, *args):
 
 
 def train_seed(
-    seed: int, recipe_name: str, max_steps: int, out: Path, compile: bool, speed_steps: int
+    seed: int, recipe_name: str, max_steps: int, out: Path, compile: bool, speed: tuple
 ) -> dict:
     """One seed trained to solved, with the baseline's speed measured before and after it
     where it ran: a shared machine's speed drifts over minutes."""
     recipe = RECIPES[recipe_name]
-    before = fast_eager_steps_per_s(speed_steps)
+    before = fast_eager_steps_per_s(speed)
     folder = out / f"seed{seed}"
     cfg = TrainConfig(
         total_steps=max_steps,
@@ -143,7 +147,7 @@ def train_seed(
     train_td3(EnvSpec(), cfg, agent_cfg, log=lambda line: print(f"  seed {seed}: {line}"))
     result = {"seed": seed, "total_wall_s": round(time.perf_counter() - start, 1)}
     result["node"] = fanout.this_node()
-    result["fast_eager_steps_per_s"] = [before, fast_eager_steps_per_s(speed_steps)]
+    result["fast_eager_steps_per_s"] = [before, fast_eager_steps_per_s(speed)]
     result["fast_eager_solve_s"] = FAST_EAGER_STEPS_TO_SOLVE / np.mean(
         result["fast_eager_steps_per_s"]
     )
@@ -196,6 +200,10 @@ def main() -> int:
     )
     parser.add_argument("--eager", action="store_true", help="train without compile:=true")
     parser.add_argument("--speed-steps", type=int, default=3_000, help="timed baseline steps")
+    parser.add_argument(
+        "--speed-starts", type=int, default=LEARNING_STARTS, help="random steps before them"
+    )
+    parser.add_argument("--speed-warm", type=int, default=WARM, help="untimed updates before")
     fanout.add_arguments(parser, "seeds (two CPUs each)", jobs=1)
     args = parser.parse_args()
     one_thread()
@@ -203,10 +211,14 @@ def main() -> int:
     print(f"CPU: {cpu_name()}; precision {precision} ({precision_reason(precision)})")
 
     # the classic recipe as td3.pt trained: one process, one thread, fp32, 400-300, batch 100
-    classic = steps_per_s("classic", "fp32", in_worker=False, steps=args.speed_steps)
+    speed = (args.speed_steps, args.speed_starts, args.speed_warm)
+    classic = steps_per_s(
+        "classic", "fp32", False, args.speed_steps,
+        learning_starts=args.speed_starts, warm=args.speed_warm,
+    )  # fmt: skip
     classic_s = CLASSIC_STEPS_TO_SOLVE / classic
     print(f"classic recipe: {classic:.1f} env steps/s -> {classic_s / 60:.1f} min to solve")
-    fast = fast_eager_steps_per_s(args.speed_steps)
+    fast = fast_eager_steps_per_s(speed)
     baseline_s = FAST_EAGER_STEPS_TO_SOLVE / fast
     print(f"fast recipe, eager: {fast:.1f} env steps/s -> {baseline_s / 60:.1f} min to solve")
     peers = {}
@@ -228,8 +240,7 @@ def main() -> int:
     print(f"seeds {args.seeds}: the {args.recipe} recipe, {updates} updates", flush=True)
     out = args.out.resolve()
     pieces = [
-        (seed, args.recipe, args.max_steps, out, not args.eager, args.speed_steps)
-        for seed in args.seeds
+        (seed, args.recipe, args.max_steps, out, not args.eager, speed) for seed in args.seeds
     ]
     try:
         with fanout.Fanout(args.jobs, args.address, cpus_per_piece=2) as fan:

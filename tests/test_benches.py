@@ -42,6 +42,7 @@ SMOKE = {
         [
             *("--seeds", "0", "1", "--max-steps", "300", "--out", "{tmp}/runs"),
             *("--peer-steps", "70", "--peers", "SB3 TD3", "--speed-steps", "100"),
+            *("--speed-starts", "200", "--speed-warm", "20"),
             *("--plot", "{tmp}/curve.png", "--eager"),
         ],
         "SB3 TD3 estimate",
