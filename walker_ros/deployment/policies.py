@@ -18,6 +18,11 @@ from walker_ros.errors import ModelError
 POLICIES = ("td3", "lstm", "qlearning", "mc", "ga", "dqn", "random", "onnx")
 
 
+def runs_onnx(policy: str, model: str | Path | None) -> bool:
+    """Whether load_act runs `model` with onnxruntime: the onnx policy, or any `.onnx` file."""
+    return policy == "onnx" or str(model or "").endswith(".onnx")
+
+
 def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act:
     """The act function of `policy`; `model` is a file or a shipped name (models.model_path).
     A `.onnx` file runs with onnxruntime whatever the learner (`onnx`: such a file, required);
@@ -36,7 +41,7 @@ def load_act(policy: str, model: str | Path | None = None, seed: int = 0) -> Act
             )
         rng = np.random.default_rng(seed)
         return lambda obs: rng.uniform(-1.0, 1.0, 4).astype(np.float32)
-    if policy == "onnx" or str(model or "").endswith(".onnx"):
+    if runs_onnx(policy, model):
         from walker_ros.deployment.onnx_policy import load_onnx
 
         if not model:

@@ -15,7 +15,7 @@ from std_msgs.msg import Float64MultiArray
 from walker_ros import cdr, contract
 from walker_ros.contract import Act
 from walker_ros.deployment.models import SHIPPED, default_model, model_path
-from walker_ros.deployment.policies import load_act
+from walker_ros.deployment.policies import load_act, runs_onnx
 from walker_ros.errors import ModelError
 from walker_ros.nodes import stopping
 from walker_ros.nodes.audience import AUDIENCE_PERIOD, Audience
@@ -228,7 +228,7 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
         except ModelError as err:
             raise StartupError(str(err)) from None
         if model:  # the file itself, where the parameter is a shipped name
-            shown = model if model.endswith(".onnx") else model_path(policy, model)
+            shown = model if runs_onnx(policy, model) else model_path(policy, model)
             node.get_logger().info(f"{policy} policy from {shown}")
         return act
 
