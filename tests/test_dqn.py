@@ -9,8 +9,8 @@ import statistics
 import numpy as np
 import pytest
 import torch
-from rclpy.parameter import Parameter
 
+from tests.tiny_runs import tiny_params
 from walker_ros.deployment.models import model_path
 from walker_ros.deployment.numpy_policies import GreedyPolicy, training_record
 from walker_ros.deployment.policies import load_act
@@ -117,21 +117,8 @@ def test_the_shipped_model_walks():
 
 
 def test_the_trainer_learns_and_writes_a_loadable_model(ros, tmp_path):
-    values = {
-        "algorithm": "dqn",
-        "output": str(tmp_path / "dqn"),
-        "total_steps": 300,
-        "learning_starts": 100,
-        "buffer_size": 1_000,
-        "eval_interval": 150,
-        "eval_episodes": 1,
-        "dqn.hidden": [16, 16],
-        "dqn.batch_size": 16,
-    }
     published = []
-    trainer = ros.add(
-        TrainerNode, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]
-    )
+    trainer = ros.add(TrainerNode, parameter_overrides=tiny_params("dqn", tmp_path / "dqn"))
     trainer.publish_progress = published.append
     model = trainer.train(lambda: False)
     assert model == tmp_path / "dqn" / "model.pt"

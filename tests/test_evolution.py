@@ -10,8 +10,8 @@ import statistics
 
 import numpy as np
 import pytest
-from rclpy.parameter import Parameter
 
+from tests.tiny_runs import tiny_params
 from walker_ros.deployment.models import model_path
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
@@ -170,19 +170,7 @@ def test_the_serial_population_equals_the_one_played_on_a_local_ray(tmp_path, mo
 
 
 def ga_params(out, **extra):
-    values = {
-        "algorithm": "ga",
-        "output": str(out),
-        "jobs": 1,
-        "ga.population": 4,
-        "ga.elite": 2,
-        "ga.generations": 2,
-        "ga.hidden": [8],
-        "ga.stall_steps": 20,
-        "ga.eval_interval": 1,
-        "eval_episodes": 1,
-    }
-    return [Parameter(k, value=v) for k, v in {**values, **extra}.items()]
+    return tiny_params("ga", out, **extra)
 
 
 @pytest.mark.slow

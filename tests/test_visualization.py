@@ -234,6 +234,7 @@ def test_demo_writes_a_gif_of_its_first_episode(tmp_path, capfd, monkeypatch):
     assert "warning" not in text
 
 
+# The columns the plot reads (a run an older version wrote has just these).
 EPISODE_FIELDS = ("episode", "step", "return", "length", "outcome", "wall_s", "steps_per_s")
 EVAL_FIELDS = ("step", "episode", "mean", "std", "min", "max", "wall_s")
 
@@ -267,8 +268,8 @@ def write_run(folder, episodes=45, evals=3, torn_last_line=False):
 def test_training_writes_the_columns_the_plot_reads():
     from walker_ros.learning.common import logs
 
-    assert logs.EPISODE_FIELDS == EPISODE_FIELDS
-    assert logs.EVAL_FIELDS == EVAL_FIELDS
+    assert set(EPISODE_FIELDS) <= set(logs.EPISODE_FIELDS)
+    assert set(EVAL_FIELDS) <= set(logs.EVAL_FIELDS)
 
 
 @pytest.mark.parametrize("extra", [[], ["--x", "steps", "--window", "5", "--every", "5"]])

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from tqdm import tqdm
 
 from walker_ros import contract
 from walker_ros.deployment.models import model_path, torch_model_path
@@ -54,6 +56,16 @@ class TrainerNode(Node):
         self.seed = declare_("seed", 0, "seeds the learner and the env", minimum=0)
         output_doc = "run folder: logs, checkpoints, model (default runs/ALGORITHM)"
         self.output = declare_("output", "", output_doc) or f"runs/{self.algorithm}"
+        tensorboard = declare_(
+            "tensorboard", False, "TensorBoard scalars of every log in OUTPUT/tensorboard"
+        )
+        tensorboard_log = declare_(
+            "tensorboard_log",
+            "",
+            "a folder of runs' TensorBoard scalars (SB3's name): this run's go in "
+            "TENSORBOARD_LOG/<output's name>; set, it turns tensorboard on",
+        )
+        self.tensorboard_log = _scalars_folder(self.output, tensorboard, tensorboard_log)
         self.checkpoint_interval = declare_(
             "checkpoint_interval", 20_000, "td3: env steps between checkpoints", minimum=1
         )
@@ -231,6 +243,8 @@ class TrainerNode(Node):
         self.get_logger().info(
             f"trainer ready: {self.algorithm} from {self.source} into {self.output}"
         )
+        if self.tensorboard_log:
+            self.get_logger().info(f"TensorBoard: tensorboard --logdir {self.tensorboard_log}")
 
     def _declare_ga(self, declare_) -> None:
         """The ga.* parameters (EvolutionConfig's defaults), jobs and address."""
@@ -356,6 +370,15 @@ class TrainerNode(Node):
         except ValueError as err:
             raise StartupError(str(err)) from None
 
+    def say(self, line: str, throttled: bool = False) -> None:
+        """Log a line at info (throttled: at most one in 10 s) above the learner's progress bar:
+        on a terminal the bar is cleared, the line written, the bar drawn again below it."""
+        with tqdm.external_write_mode(file=sys.stderr):
+            if throttled:  # rclpy keeps a throttle per calling line
+                self.get_logger().info(line, throttle_duration_sec=10.0)
+            else:
+                self.get_logger().info(line)
+
     def publish_progress(self, row: dict) -> None:
         status = DiagnosticStatus(name="trainer", message=self.algorithm)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in row.items()]
@@ -366,7 +389,7 @@ class TrainerNode(Node):
             line = f"generation {row['generation']}: best {row['best']:.1f}, mean {row['mean']:.1f}"
         else:
             line = f"episode {row['episode']}: return {row['return']:.1f} ({row['outcome']})"
-        self.get_logger().info(line, throttle_duration_sec=10.0)
+        self.say(line, throttled=True)
 
     def env_spec(self) -> EnvSpec:
         spans = {name: str(span) for name, span in self.conditions.spans.items()}
@@ -462,6 +485,7 @@ class TrainerNode(Node):
             sync_interval=self.sync_interval,
             target_return=self.target_return or None,
             target_episodes=self.target_episodes,
+            tensorboard_log=self.tensorboard_log,
         )
         agent_cfg = TD3Config(
             batch_size=self.batch_size,
@@ -476,7 +500,7 @@ class TrainerNode(Node):
             lstm_units=self.lstm_units,
         )
         try:
-            train_td3(envs, cfg, agent_cfg, self.get_logger().info, self.publish_progress, stopped)
+            train_td3(envs, cfg, agent_cfg, self.say, self.publish_progress, stopped)
         except ModelError as err:  # an unusable dataset or init_policy file
             raise StartupError(str(err)) from None
         # The confirmed snapshot, else the best evaluated one, else the last.
@@ -492,11 +516,19 @@ class TrainerNode(Node):
 
         if self.source != "local":
             raise StartupError("ga plays its candidates in its own envs or Ray tasks: source local")
-        log = self.get_logger().info
+        log = self.say
         try:
             with Fanout(self.jobs, self.address or None) as fan:
                 log(f"fitness {fan.describe()}")
-                train_evolution(self.evolution, out, fan, log, self.publish_progress, stopped)
+                train_evolution(
+                    self.evolution,
+                    out,
+                    fan,
+                    log,
+                    self.publish_progress,
+                    stopped,
+                    tensorboard_log=self.tensorboard_log,
+                )
         except (ModelError, FanoutError) as err:
             raise StartupError(str(err)) from None
         model = out / "model.npz"
@@ -529,10 +561,11 @@ class TrainerNode(Node):
                 eval_interval=self.eval_interval,
                 eval_episodes=self.eval_episodes,
                 checkpoint_interval=self.checkpoint_interval,
-                log=self.get_logger().info,
+                log=self.say,
                 on_episode=self.publish_progress,
                 should_stop=stopped,
                 snapshot_interval=self.snapshot_interval,
+                tensorboard_log=self.tensorboard_log,
             )
         except ModelError as err:  # an unusable checkpoint in `output`
             raise StartupError(str(err)) from None
@@ -550,7 +583,8 @@ class TrainerNode(Node):
                 out,
                 self.publish_progress,
                 should_stop=stopped,
-                log=self.get_logger().info,
+                log=self.say,
+                tensorboard_log=self.tensorboard_log,
             )
         except ModelError as err:  # an unusable checkpoint in `output`
             raise StartupError(str(err)) from None
@@ -574,6 +608,14 @@ def train_until_done(node: TrainerNode, stopped: Callable[[], bool]) -> int:
 
 def main(args: list[str] | None = None) -> int:
     return run(TrainerNode, args, work=train_until_done)
+
+
+def _scalars_folder(output: str, tensorboard: bool, tensorboard_log: str) -> str | None:
+    """Where the run's TensorBoard scalars go: TENSORBOARD_LOG/<output's name> (a folder of
+    runs, as SB3's tensorboard_log), else OUTPUT/tensorboard when asked; None: CSV only."""
+    if tensorboard_log:
+        return str(Path(tensorboard_log) / Path(output).resolve().name)
+    return str(Path(output) / "tensorboard") if tensorboard else None
 
 
 def _copy_policy(out: Path, names: tuple[str, ...]) -> Path:

@@ -21,7 +21,9 @@ from walker_ros.learning.common.logs import (
     EPISODE_FIELDS,
     EVAL_FIELDS,
     CsvLog,
+    Scalars,
     read_csv,
+    summary_row,
     wall_s_before,
 )
 from walker_ros.learning.dqn.dqn import DQN, DQNConfig
@@ -44,10 +46,12 @@ def train_dqn(
     should_stop: Callable[[], bool] = lambda: False,
     eval_seed: int = 1_000_000,
     snapshot_interval: int = 0,
+    tensorboard_log: str | Path | None = None,
 ) -> DQN:
     """Learn until total_steps or should_stop(), resuming from OUT/checkpoint.pt; the best
     evaluated policy is OUT/best.pt, the last OUT/final.pt when the steps are done, and every
-    snapshot_interval steps one is kept for model selection (OUT/snapshots/dqn_STEP.pt)."""
+    snapshot_interval steps one is kept for model selection (OUT/snapshots/dqn_STEP.pt).
+    With `tensorboard_log` the episodes' and evaluations' rows are TensorBoard scalars there."""
     torch.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -65,8 +69,9 @@ def train_dqn(
         log(f"resumed from {checkpoint} at step {step}, episode {episode}")
     (out / "config.json").write_text(json.dumps({"dqn": dataclasses.asdict(config)}, indent=2))
     wall_before = wall_s_before(state, out / "episodes.csv")
-    episodes_log = CsvLog(out / "episodes.csv", DQN_EPISODE_FIELDS)
-    evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS)
+    scalars = Scalars(tensorboard_log) if tensorboard_log else None
+    episodes_log = CsvLog(out / "episodes.csv", DQN_EPISODE_FIELDS, scalars)
+    evals_log = CsvLog(out / "evals.csv", EVAL_FIELDS, scalars)
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
     start, start_step = time.perf_counter(), step
 
@@ -106,7 +111,7 @@ def train_dqn(
                     summary = evaluate(policy, eval_episodes, eval_seed, spec.hardcore).summary()
                     evals_log.write(
                         {"step": step, "episode": episode}
-                        | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+                        | summary_row(summary)
                         | {"wall_s": wall_s()}
                     )
                     log(f"step {step}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
@@ -141,5 +146,7 @@ def train_dqn(
             save_policy_now(out / "final.pt")
         episodes_log.close()
         evals_log.close()
+        if scalars is not None:
+            scalars.close()
         env.close()
     return agent

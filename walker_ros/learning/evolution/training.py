@@ -19,7 +19,14 @@ from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.evaluation.fanout import Fanout, this_node
 from walker_ros.learning.common.collection import EnvSpec
-from walker_ros.learning.common.logs import CsvLog, read_csv, wall_s_before
+from walker_ros.learning.common.logs import (
+    SUMMARY_FIELDS,
+    CsvLog,
+    Scalars,
+    read_csv,
+    summary_row,
+    wall_s_before,
+)
 from walker_ros.learning.evolution.evolution import (
     Evolution,
     EvolutionConfig,
@@ -38,7 +45,7 @@ GENERATION_FIELDS = (
     "steps_per_s",
     "nodes",
 )
-GENERATION_EVAL_FIELDS = ("generation", "env_steps", "mean", "std", "min", "max", "wall_s")
+GENERATION_EVAL_FIELDS = ("generation", "env_steps", *SUMMARY_FIELDS, "wall_s")
 
 
 class _Stopped(Exception):
@@ -57,6 +64,7 @@ def train_evolution(
     log: Callable[[str], None] = print,
     on_generation: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] = lambda: False,
+    tensorboard_log: str | Path | None = None,
 ) -> Evolution:
     """Evolve until config.generations or should_stop(), resuming from OUT/checkpoint.npz.
 
@@ -65,6 +73,7 @@ def train_evolution(
     node's share; every eval_interval generations the network to ship is evaluated as
     `walker-ros evaluate` does (OUT/evals.csv) and the best kept (best.npz); final.npz at the
     end. A stop drops the generation in progress: the checkpoint holds the one before.
+    With `tensorboard_log` both logs are TensorBoard scalars there too, at their env steps.
     """
     fan = fan or Fanout(1)
     out = Path(out_dir)
@@ -82,8 +91,9 @@ def train_evolution(
     (out / "config.json").write_text(
         json.dumps({"evolution": dataclasses.asdict(config)}, indent=2)
     )
-    generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS)
-    evals_log = CsvLog(out / "evals.csv", GENERATION_EVAL_FIELDS)
+    scalars = Scalars(tensorboard_log) if tensorboard_log else None
+    generations_log = CsvLog(out / "generations.csv", GENERATION_FIELDS, scalars, "env_steps")
+    evals_log = CsvLog(out / "evals.csv", GENERATION_EVAL_FIELDS, scalars, "env_steps")
     best_mean = max((float(r["mean"]) for r in read_csv(out / "evals.csv")), default=-np.inf)
     wall_before = wall_s_before(None, out / "generations.csv")  # a row per checkpoint
     spec = EnvSpec(config.hardcore, dict(config.conditions))
@@ -156,7 +166,7 @@ def train_evolution(
                 ).summary()
                 evals_log.write(
                     {"generation": generation.index, "env_steps": evolution.env_steps}
-                    | {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+                    | summary_row(summary)
                     | {"wall_s": round(wall_before + time.perf_counter() - start, 1)}
                 )
                 log(
@@ -184,4 +194,6 @@ def train_evolution(
         bar.close()
         generations_log.close()
         evals_log.close()
+        if scalars is not None:
+            scalars.close()
     return evolution

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from walker_ros.learning.common.logs import EPISODE_FIELDS, CsvLog
+from walker_ros.learning.common.logs import EPISODE_FIELDS, CsvLog, Scalars
 from walker_ros.learning.tabular.tabular import (
     MonteCarloConfig,
     QLearningConfig,
@@ -31,16 +31,18 @@ def train_tabular(
     checkpoint_interval: int = 50,
     should_stop: Callable[[], bool] = lambda: False,
     log: Callable[[str], None] = print,
+    tensorboard_log: str | Path | None = None,
 ) -> Path:
     """Q-learning ('qlearning') or Monte Carlo ('mc') with the default settings, logged to
     OUT/episodes.csv like TD3; the table goes to OUT/model.npz. Returns the model path.
 
     Like TD3 it resumes from OUT/checkpoint.npz, which it writes every `checkpoint_interval`
     episodes and when it ends (all episodes done or should_stop()); a resumed run appends to
-    episodes.csv."""
+    episodes.csv. With `tensorboard_log` the episodes' rows are TensorBoard scalars there."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    episodes_log = CsvLog(out / "episodes.csv", EPISODE_FIELDS)
+    scalars = Scalars(tensorboard_log) if tensorboard_log else None
+    episodes_log = CsvLog(out / "episodes.csv", EPISODE_FIELDS, scalars)
     run_steps, start = 0, time.perf_counter()
 
     def log_episode(info: dict) -> None:
@@ -82,6 +84,8 @@ def train_tabular(
             raise ValueError(f"unknown tabular algorithm {algorithm!r}")
     finally:
         episodes_log.close()
+        if scalars is not None:
+            scalars.close()
     (out / "config.json").write_text(json.dumps({algorithm: dataclasses.asdict(config)}, indent=2))
     model = out / "model.npz"
     agent.save(model)

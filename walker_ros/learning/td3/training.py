@@ -33,7 +33,9 @@ from walker_ros.learning.common.logs import (
     EPISODE_FIELDS,
     EVAL_FIELDS,
     CsvLog,
+    Scalars,
     read_csv,
+    summary_row,
     wall_s_before,
 )
 from walker_ros.learning.common.worker import Worker
@@ -115,6 +117,9 @@ class TrainConfig:
     """Episodes of the check that confirms target_return."""
     target_seed: int = 2_000_000
     """First seed of the confirming check (apart from the training and evaluation seeds)."""
+    tensorboard_log: str | None = None
+    """A folder for TensorBoard scalars of the episodes (return, length, steps/s, losses) and
+    evaluations (mean, fall rate, ...); None: CSV only."""
 
 
 def load_dataset(
@@ -204,6 +209,10 @@ class _EvaluateRequests:
         return _evaluate(*request)
 
 
+# Each episode's mean losses over the updates since the one before (nan: none yet).
+TD3_EPISODE_FIELDS = (*EPISODE_FIELDS, "critic_loss", "actor_loss")
+
+
 def _mean(losses: list[torch.Tensor]) -> float:
     return torch.stack(losses).mean().item() if losses else float("nan")
 
@@ -276,8 +285,9 @@ class _TD3Run:
         log(f"updates {reason}")
         self.precision = precision
         self._write_config()
-        self.episodes_log = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS)
-        self.evals_log = CsvLog(self.out / "evals.csv", EVAL_FIELDS)
+        self.scalars = Scalars(cfg.tensorboard_log) if cfg.tensorboard_log else None
+        self.episodes_log = CsvLog(self.out / "episodes.csv", TD3_EPISODE_FIELDS, self.scalars)
+        self.evals_log = CsvLog(self.out / "evals.csv", EVAL_FIELDS, self.scalars)
         evals = read_csv(self.out / "evals.csv")
         self.best_mean = max((float(r["mean"]) for r in evals), default=-np.inf)
         self.start_time, self.start_step = time.perf_counter(), self.step
@@ -431,7 +441,7 @@ class _TD3Run:
             row |= {
                 "wall_s": round(self.wall_before + wall, 1),
                 "steps_per_s": round((self.step - self.start_step) / max(wall, 1e-9), 1),
-                **{k: _mean(v) for k, v in self.losses.items()},
+                **{k: round(_mean(v), 5) for k, v in self.losses.items()},
             }
             self.losses = {k: [] for k in self.losses}
             self.episodes_log.write(row)
@@ -491,7 +501,7 @@ class _TD3Run:
                 (self.out / "solved.json").write_text(json.dumps(record, indent=2))
             return
         row = {k: job[k] for k in ("step", "episode", "wall_s")}
-        row |= {k: round(summary[k], 3) for k in ("mean", "std", "min", "max")}
+        row |= summary_row(summary)
         self.evals_log.write(row)
         self.log(f"step {job['step']}: eval mean {summary['mean']:.1f} +- {summary['std']:.1f}")
         self.bar.set_postfix_str(f"eval {summary['mean']:.1f}")
@@ -520,6 +530,8 @@ class _TD3Run:
         self.collector.close()
         self.evaluator.close()
         self.bar.close()
+        if self.scalars is not None:
+            self.scalars.close()
 
     def finish(self) -> TD3:
         """The checkpoint (and final.pt when the run is over), the logs closed; a lost env is
