@@ -1,8 +1,10 @@
 """Policy footprint: each policy executable started beside a fresh realtime sim, its default
-model, its resident memory (VmRSS) once it commands the walker and how long it takes from its
+model, its resident memory (VmRSS) once it commands the walker, how long it takes from its
 process start to its "ready" line and to its first command (the sim holds its first
-observation until then). The sim's own RSS is the baseline row: what any ROS node with the
-walker's physics costs here. Not a test.
+observation until then, sent again every second), and its answer: from the observation it
+answered first (the last one before its first command, as this process heard it) to that
+command. The sim's own RSS is the baseline row: what any ROS node with the walker's physics
+costs here. Not a test.
 
 Usage: python bench/policy_footprint.py [--policies td3 lstm ...] [--settle 3]
 """
@@ -21,6 +23,7 @@ from pathlib import Path
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import rclpy
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -78,7 +81,9 @@ class Node:
                 self.proc.wait()
 
 
-def measure(policy: str, commands: list[float], settle: float, timeout: float) -> dict:
+def measure(
+    policy: str, commands: list[float], observations: list[float], settle: float, timeout: float
+) -> dict:
     """One policy beside a fresh sim: start times (s) and both processes' RSS (MiB)."""
     sim = Node("sim", ["-p", "real_time_factor:=1.0"])
     try:
@@ -95,9 +100,14 @@ def measure(policy: str, commands: list[float], settle: float, timeout: float) -
             if not commands:
                 raise SystemExit(f"{policy}_policy sent no command in {timeout:g} s")
             first = commands[0] - node.started
+            answered = max(t for t in observations if t <= commands[0])
             time.sleep(settle)  # commanding the walker all the while
-            return {"ready": ready, "first": first, "rss": rss_mib(node.proc.pid)} | {
-                "sim": rss_mib(sim.proc.pid)
+            return {
+                "ready": ready,
+                "first": first,
+                "answer_ms": 1000 * (commands[0] - answered),
+                "rss": rss_mib(node.proc.pid),
+                "sim": rss_mib(sim.proc.pid),
             }
         finally:
             node.stop()
@@ -115,6 +125,14 @@ def main() -> int:
     rclpy.init()
     listener = rclpy.create_node("policy_footprint")
     commands: list[float] = []
+    observations: list[float] = []
+    listener.create_subscription(
+        JointState,
+        contract.JOINT_STATES,
+        lambda _: observations.append(time.monotonic()),
+        contract.STEP_QOS,
+        raw=True,
+    )
     listener.create_subscription(
         Float64MultiArray,
         contract.COMMANDS,
@@ -128,21 +146,24 @@ def main() -> int:
     rows, sims = [], []
     try:
         for policy in args.policies:
-            result = measure(policy, commands, args.settle, args.timeout)
+            result = measure(policy, commands, observations, args.settle, args.timeout)
             rows.append((f"{policy}_policy", result))
             sims.append(result["sim"])
             print(
                 f"  {policy}_policy: RSS {result['rss']:.0f} MiB, ready {result['ready']:.2f} s, "
-                f"first command {result['first']:.2f} s",
+                f"first command {result['first']:.2f} s, "
+                f"{result['answer_ms']:.1f} ms after the observation it answered",
                 flush=True,
             )
     finally:
         rclpy.try_shutdown()
         spinning.join(timeout=5)
-    print(f"{'process':>18}  {'RSS MiB':>8}  {'ready s':>8}  {'first command s':>16}")
-    print(f"{'sim (baseline)':>18}  {max(sims):8.0f}  {'':>8}  {'':>16}")
-    for name, result in rows:
-        print(f"{name:>18}  {result['rss']:8.0f}  {result['ready']:8.2f}  {result['first']:16.2f}")
+    header = f"{'process':>18}  {'RSS MiB':>8}  {'ready s':>8}  {'first command s':>16}"
+    print(f"{header}  {'answer ms':>10}")
+    print(f"{'sim (baseline)':>18}  {max(sims):8.0f}")
+    for name, r in rows:
+        line = f"{name:>18}  {r['rss']:8.0f}  {r['ready']:8.2f}  {r['first']:16.2f}"
+        print(f"{line}  {r['answer_ms']:10.1f}")
     return 0
 
 
