@@ -69,6 +69,32 @@ def test_the_ga_keeps_its_elite_and_mutates_the_rest():
     assert (distances > 0).all() and (distances < 10 * config.sigma).all()
 
 
+def test_a_reevaluation_chooses_the_elite_by_the_mean_over_all_episodes():
+    config = tiny("ga", episodes=1, reevaluate=3, reevaluate_episodes=3)
+    evolution = Evolution(config)
+    candidates = evolution.candidates().copy()
+    calls = []
+
+    def fitness(c, seeds):
+        calls.append((len(c), seeds))
+        if len(calls) == 1:  # the generation: candidate 5 looks best, then 4, then 3
+            return np.arange(len(c), dtype=float), 10
+        return np.array([-10.0, 4.0, 4.5]), 30  # again (5, 4, 3): 5 was lucky
+
+    generation = evolution.step(fitness)
+    assert calls[1][0] == 3 and len(calls[1][1]) == 3
+    assert not set(calls[1][1]) & set(calls[0][1])  # terrain of their own
+    # Means over 4 episodes: 5 -> (5 - 30) / 4, 4 -> (4 + 12) / 4 = 4, 3 -> (3 + 13.5) / 4
+    assert np.array_equal(evolution.population[:2], candidates[[3, 4]])
+    assert generation.shipped_fitness == pytest.approx(16.5 / 4)
+    assert evolution.env_steps == 40
+
+
+def test_a_reevaluation_of_fewer_than_the_elite_is_refused():
+    with pytest.raises(ValueError, match="reevaluate must be 0 or from elite"):
+        tiny("ga", reevaluate=1)
+
+
 def test_es_moves_its_centre_towards_the_fitter_side_of_each_pair():
     evolution = Evolution(tiny("es", population=2))
     centre = evolution.centre.copy()
@@ -102,15 +128,19 @@ def test_a_fall_reward_replaces_the_fall_only():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["ga", "es"])
-def test_a_stopped_run_resumes_to_the_uninterrupted_population(tmp_path, method):
-    config = tiny(method, generations=3)
+@pytest.mark.parametrize(
+    "method, extra, asks",  # asks: a generation's (before it, after each candidate played)
+    [("ga", {}, 7), ("es", {}, 7), ("ga", {"reevaluate": 3, "reevaluate_episodes": 1}, 10)],
+    ids=["ga", "es", "ga-reevaluated"],
+)
+def test_a_stopped_run_resumes_to_the_uninterrupted_population(tmp_path, method, extra, asks):
+    config = tiny(method, generations=3, **extra)
     whole = train_evolution(config, tmp_path / "whole", log=lambda _: None)
     asked = []
 
-    def mid_generation_1() -> bool:  # asked before each generation and after each candidate
+    def mid_generation_1() -> bool:
         asked.append(1)
-        return len(asked) > 10  # candidate 3 of generation 1
+        return len(asked) > asks + 3  # after candidate 2 of generation 1
 
     part = train_evolution(
         config, tmp_path / "part", log=lambda _: None, should_stop=mid_generation_1

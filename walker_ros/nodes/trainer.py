@@ -279,6 +279,19 @@ class TrainerNode(Node):
             "elite": declare_(
                 "ga.elite", recipe.elite, "method ga: the fittest, kept as parents", minimum=1
             ),
+            "reevaluate": declare_(
+                "ga.reevaluate",
+                recipe.reevaluate,
+                "method ga: the fittest that play ga.reevaluate_episodes more before the elite "
+                "is chosen (0: none)",
+                minimum=0,
+            ),
+            "reevaluate_episodes": declare_(
+                "ga.reevaluate_episodes",
+                recipe.reevaluate_episodes,
+                "method ga: episodes of each re-evaluation",
+                minimum=1,
+            ),
             "learning_rate": declare_(
                 "ga.learning_rate", recipe.learning_rate, "method es: Adam's step", minimum=0.0
             ),

@@ -46,6 +46,12 @@ class EvolutionConfig:
     """Standard deviation of the mutations (ga) or perturbations (es)."""
     elite: int = 8
     """ga: the fittest kept unchanged and used as the parents of the rest."""
+    reevaluate: int = 0
+    """ga: this many of the fittest play `reevaluate_episodes` more episodes, on terrain of
+    their own, and the elite is chosen by their mean over all of them (Such et al.'s deep GA
+    does so for its champion: a fitness of one or two episodes picks lucky mutants); 0: none,
+    else at least `elite`."""
+    reevaluate_episodes: int = 10
     learning_rate: float = 0.03
     """es: Adam's step size on the centre."""
     weight_decay: float = 0.005
@@ -82,6 +88,18 @@ class EvolutionConfig:
             raise ValueError(
                 f"ga: elite must be at least 1 and below the population ({self.population}), "
                 f"got {self.elite}"
+            )
+        if (
+            self.method == "ga"
+            and self.reevaluate
+            and not (
+                self.elite <= self.reevaluate <= self.population and self.reevaluate_episodes >= 1
+            )
+        ):
+            raise ValueError(
+                f"ga: reevaluate must be 0 or from elite ({self.elite}) to the population "
+                f"({self.population}) with reevaluate_episodes >= 1, got {self.reevaluate} "
+                f"and {self.reevaluate_episodes}"
             )
 
 
@@ -138,6 +156,9 @@ class Generation:
     index: int
     fitness: np.ndarray
     shipped: np.ndarray
+    shipped_fitness: float
+    """The shipped network's fitness: its mean over every episode it played (re-evaluated
+    ones included)."""
 
 
 class Evolution:
@@ -179,6 +200,13 @@ class Evolution:
         start = (self.config.seed * 1_000_003 + self.generation * self.config.episodes) % 2**31
         return [start + k for k in range(self.config.episodes)]
 
+    def reevaluation_seeds(self) -> list[int]:
+        """The terrain seeds this generation's fittest play again (apart from every
+        generation's own: from 2**30 on)."""
+        n = self.config.reevaluate_episodes
+        start = 2**30 + (self.config.seed * 1_000_003 + self.generation * n) % 2**30
+        return [start + k for k in range(n)]
+
     def candidates(self) -> np.ndarray:
         if self.config.method == "ga":
             return self.population
@@ -194,8 +222,18 @@ class Evolution:
         fitness = np.asarray(fitness, dtype=np.float64)
         if cfg.method == "ga":
             order = np.argsort(-fitness, kind="stable")
+            ranked = fitness[order]
+            if cfg.reevaluate:
+                fittest = order[: cfg.reevaluate]
+                again, more = evaluate(candidates[fittest], self.reevaluation_seeds())
+                steps += more
+                n, m = cfg.episodes, cfg.reevaluate_episodes
+                pooled = (fitness[fittest] * n + np.asarray(again) * m) / (n + m)
+                by_pooled = np.argsort(-pooled, kind="stable")
+                order, ranked = fittest[by_pooled], pooled[by_pooled]
             elite = candidates[order[: cfg.elite]]
             self.shipped = elite[0].copy()
+            shipped_fitness = float(ranked[0])
             self.generation += 1  # the children's noise belongs to the next generation
             noise = self._noise(cfg.population - cfg.elite)
             rng = np.random.default_rng([cfg.seed, 2, self.generation])
@@ -208,9 +246,10 @@ class Evolution:
             gradient = (weights[:half] - weights[half:]) @ noise / (cfg.population * cfg.sigma)
             self._adam(gradient - cfg.weight_decay * self.centre)
             self.shipped = self.centre.astype(np.float32)
+            shipped_fitness = float("nan")  # the centre does not play
             self.generation += 1
         self.env_steps += steps
-        return Generation(self.generation - 1, fitness, self.shipped.copy())
+        return Generation(self.generation - 1, fitness, self.shipped.copy(), shipped_fitness)
 
     def _adam(self, ascent: np.ndarray, beta1: float = 0.9, beta2: float = 0.999) -> None:
         t = self.generation + 1

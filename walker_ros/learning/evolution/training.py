@@ -41,6 +41,7 @@ GENERATION_FIELDS = (
     "mean",
     "median",
     "worst",
+    "shipped_fitness",
     "wall_s",
     "steps_per_s",
     "nodes",
@@ -142,6 +143,7 @@ def train_evolution(
                 "mean": round(float(generation.fitness.mean()), 3),
                 "median": round(float(np.median(generation.fitness)), 3),
                 "worst": round(float(generation.fitness.min()), 3),
+                "shipped_fitness": round(generation.shipped_fitness, 3),
                 "wall_s": round(wall, 1),
                 "steps_per_s": round(
                     (evolution.env_steps - start_steps) / max(time.perf_counter() - start, 1e-9), 1
