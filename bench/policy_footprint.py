@@ -88,6 +88,12 @@ def measure(
     sim = Node("sim", ["-p", "real_time_factor:=1.0"])
     try:
         sim.wait_for("sim ready", timeout)
+        observations.clear()
+        deadline = time.monotonic() + timeout
+        while not observations:  # heard: this process and the sim discovered each other
+            if time.monotonic() > deadline:
+                raise SystemExit(f"heard no observation from the sim in {timeout:g} s")
+            time.sleep(0.01)
         commands.clear()
         node = Node(f"{policy}_policy", [])
         try:

@@ -9,8 +9,8 @@ import statistics
 import numpy as np
 import pytest
 import torch
+from tiny_runs import tiny_params
 
-from tests.tiny_runs import tiny_params
 from walker_ros.deployment.models import model_path
 from walker_ros.deployment.numpy_policies import GreedyPolicy, training_record
 from walker_ros.deployment.policies import load_act

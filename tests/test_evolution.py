@@ -10,8 +10,8 @@ import statistics
 
 import numpy as np
 import pytest
+from tiny_runs import tiny_params
 
-from tests.tiny_runs import tiny_params
 from walker_ros.deployment.models import model_path
 from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError

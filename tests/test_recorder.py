@@ -9,6 +9,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -227,8 +228,10 @@ def test_sim_time_log_times_before_and_after_the_first_clock(ros, tmp_path):
 def run_walker(ros, tmp_path, out, sig):
     """A recorder process records the sim and policy of this process; then `sig` ends it.
 
-    The loop starts only once the recorder's subscriptions matched (discovery across
-    processes takes a while; a lockstep sim would be far ahead by then)."""
+    The loop starts only once the recorder's subscriptions matched and acknowledged an
+    observation on every topic: discovery across processes takes a while, each side of a
+    match on its own, and a reader that matched late gets the sim's backlog in a burst, out
+    of order with the other topics (the bag's order is the order the recorder heard)."""
     recorder = Process(["recorder", "--ros-args", "-p", f"output:={out}"], ros.domain_id, tmp_path)
     try:
         assert recorder.wait_for("ready", timeout=30), recorder.output()
@@ -242,6 +245,9 @@ def run_walker(ros, tmp_path, out, sig):
         pubs = [sim.joint_pub, sim.imu_pub, sim.twist_pub, sim.scan_pub, *sim.contact_pubs]
         pubs += [sim.reward_pub, sim.episode_pub]
         assert ros.spin_until(lambda: all(p.get_subscription_count() for p in pubs), 20)
+        matched = time.monotonic()
+        assert ros.spin_until(lambda: sim.last_publish_time > matched, 20)  # a resend
+        assert all(p.wait_for_all_acked(Duration(seconds=20)) for p in pubs)
         policy = ros.add(PolicyNode, "random_policy", policy_act("random"))
         assert ros.spin_until(lambda: policy.commands.get_subscription_count() >= 2, 20)
         assert ros.spin_until(lambda: sim.physics_steps > 500, timeout=60)

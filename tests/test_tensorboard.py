@@ -11,10 +11,10 @@ import subprocess
 import termios
 
 import pytest
+from processes import WALKER_ROS
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from tiny_runs import TINY, tiny_params
 
-from tests.processes import WALKER_ROS
-from tests.tiny_runs import TINY, tiny_params
 from walker_ros.learning.common.logs import CsvLog
 from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.testing import next_domain_id
