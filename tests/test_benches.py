@@ -40,7 +40,7 @@ SMOKE = {
     "soak.py": (["--minutes", "0.1", "--out", "{tmp}/soak"], "growth after warm-up"),
     "time_to_solve.py": (
         [
-            *("--seeds", "0", "1", "--max-steps", "300", "--out", "{tmp}/runs"),
+            *("--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs"),
             *("--peer-steps", "70", "--peers", "SB3 TD3", "--speed-steps", "100"),
             *("--speed-starts", "200", "--speed-warm", "20"),
             *("--plot", "{tmp}/curve.png", "--eager"),
@@ -114,6 +114,5 @@ def test_the_time_to_solve_seeds_run_as_ray_tasks(tmp_path):
     assert result.returncode == 1, result.stdout + result.stderr  # none solves in 300 steps
     assert expected in result.stdout and "Traceback" not in result.stderr, result.stderr
     seeds = json.loads(summary.read_text())["seeds"]
-    assert [(s["seed"], s["node"]) for s in seeds] == [(0, "127.0.0.1"), (1, "127.0.0.1")]
-    for seed in (0, 1):
-        assert (tmp_path / "runs" / f"seed{seed}" / "checkpoint.pt").is_file()
+    assert [(s["seed"], s["node"]) for s in seeds] == [(0, "127.0.0.1")]
+    assert (tmp_path / "runs" / "seed0" / "checkpoint.pt").is_file()

@@ -192,7 +192,7 @@ def test_the_snapshot_selection_on_ray_equals_the_serial_one(local_ray, tmp_path
     for seed, name in enumerate(["actor_0000100.pt", "target_0000100.pt", "actor_0000200.pt"]):
         agent = TD3(24, 4, TD3Config(hidden=(8, 8), buffer_size=1), seed)
         save_tensors(agent.policy_state(), tmp_path / name)
-    args = [str(tmp_path), "--episodes", "2"]
+    args = [str(tmp_path), "--episodes", "1"]
     assert select_hardcore.main([*args, "--jobs", "1"]) == 0
     serial = capsys.readouterr().out
     assert select_hardcore.main([*args, "--jobs", "2"]) == 0

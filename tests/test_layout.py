@@ -1,6 +1,7 @@
 """The package is a real ament_python package: colcon installs every executable where
 `ros2 run walker_ros <exe>` looks, and each one starts and stops cleanly."""
 
+import itertools
 import os
 import shutil
 import signal
@@ -134,12 +135,14 @@ def test_installed_code_is_the_one_that_runs(colcon_install):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_installed_executables_start_and_stop_on_signals(colcon_install, sig):
+def test_installed_executables_start_and_stop_on_signals(colcon_install):
+    """Each installed executable starts and stops cleanly, on SIGINT and SIGTERM in turn
+    (test_signals stops every one with both, at random moments)."""
     env = ros_env(colcon_install)
     lib = colcon_install / "walker_ros/lib/walker_ros"
-    for exe in EXECUTABLES:
-        process = Process([], 97, colcon_install, program=lib / exe, env=env)
+    domain_id = next_domain_id()
+    for exe, sig in zip(EXECUTABLES, itertools.cycle([signal.SIGINT, signal.SIGTERM])):
+        process = Process([], domain_id, colcon_install, program=lib / exe, env=env)
         started = process.wait_for("ready", timeout=60)
         assert started and process.proc.poll() is None, f"{exe}: {process.output()}"
         assert process.stop(sig) == 0, f"{exe}: {process.output()}"

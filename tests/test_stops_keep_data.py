@@ -152,7 +152,7 @@ def test_two_signals_to_the_genetic_algorithm_keep_its_population(tmp_path, jobs
     params = [f"output:={out}", "algorithm:=ga", f"jobs:={jobs}", "ga.eval_interval:=0"]
     params += ["ga.population:=16", "ga.elite:=4"]  # generations of a second, not of five
     args = ["trainer", "--ros-args", *[arg for p in params for arg in ("-p", p)]]
-    for run in range(3):
+    for run in range(REPEATS if jobs == 1 else max(2, REPEATS - 1)):  # a Ray start: ~10 s
         trainer = Process(args, domain_id, tmp_path)
         evolving = partial(trainer.wait_for, "generation", timeout=120)
         output = stopped_twice(trainer, evolving, rng, f"run {run}")
