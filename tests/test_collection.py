@@ -14,7 +14,7 @@ from walker_ros.deployment.policies import load_act
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.evaluate import evaluate
 from walker_ros.learning.common.checkpoints import load_tensors, save_tensors, training_record
-from walker_ros.learning.common.collection import EnvSpec
+from walker_ros.learning.common.collection import Collector, EnvSpec, Exploration
 from walker_ros.learning.common.hardware import choose_precision
 from walker_ros.learning.td3.td3 import TD3, TD3Config, numpy_actor
 from walker_ros.learning.td3.training import TrainConfig, train_td3
@@ -217,3 +217,18 @@ def test_bf16_and_fp32_learn_the_same_on_a_small_problem():
     assert np.abs(fp32 - best).mean() < 0.1
     assert np.abs(bf16 - best).mean() < 0.1
     assert np.abs(bf16 - fp32).mean() < 0.1
+
+
+def test_a_curriculum_waits_its_start_then_widens():
+    """curriculum_start steps at the curriculum's start, then widening over curriculum_steps."""
+
+    env = EnvSpec(False, {"motor_strength": "0.5..1.5"})()
+    levels = []
+    env.unwrapped.set_difficulty = levels.append
+    exploration = Exploration(4, random_steps=10**9, curriculum_steps=100, curriculum_start=50)
+    collector = Collector([env], exploration, seed=0, step=0, episode=0)
+    for _ in range(4):
+        collector.collect(None, 50)
+    env.close()
+    # Set when the collector starts, then before each step: 0 to step 50, 1 from step 150.
+    assert levels == [0.0] + [min(1.0, max(0, s - 50) / 100) for s in range(200)]

@@ -232,6 +232,12 @@ class TrainerNode(Node):
             "env steps over which perturb.* widen from nominal (terrain_difficulty: rises to 1)",
             minimum=0,
         )
+        self.curriculum_start = declare_(
+            "curriculum_start",
+            0,
+            "td3: env steps at the curriculum's start (nominal) before perturb.* widen",
+            minimum=0,
+        )
         self._declare_ga(declare_)
         self._declare_dqn(declare_)
         # Local source: the env runs under these; ros source: the sims' own perturb.* apply.
@@ -491,6 +497,7 @@ class TrainerNode(Node):
             init_policy=str(init_policy) if init_policy else None,
             conditions={n: str(s) for n, s in self.conditions.spans.items()},
             curriculum_steps=self.curriculum_steps,
+            curriculum_start=self.curriculum_start,
             precision=self.precision,
             compile=self.compile,
             device=self.device,

@@ -58,6 +58,8 @@ class Exploration:
     random_steps: int = 10_000
     curriculum_steps: int = 0
     """PerturbedEnv-style envs widen their conditions from nominal over this many steps."""
+    curriculum_start: int = 0
+    """...after this many steps at the curriculum's start (nominal, the terrain's span)."""
 
 
 @dataclass
@@ -120,9 +122,9 @@ class Collector:
         self.lengths = [0] * len(self.envs)
 
     def _set_difficulty(self) -> None:
-        steps = self.exploration.curriculum_steps
+        steps, start = self.exploration.curriculum_steps, self.exploration.curriculum_start
         for env in self.curriculum if steps else ():
-            env.set_difficulty(min(1.0, self.step / steps))
+            env.set_difficulty(min(1.0, max(0.0, self.step - start) / steps))
 
     def _action(self, actor: Actor | None, obs: np.ndarray) -> np.ndarray:
         e = self.exploration

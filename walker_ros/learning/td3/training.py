@@ -96,6 +96,9 @@ class TrainConfig:
     curriculum_steps: int = 0
     """Envs with set_difficulty (PerturbedEnv) widen their conditions from nominal to full
     over this many steps (0: full from the start)."""
+    curriculum_start: int = 0
+    """Steps at the curriculum's start before its conditions widen (a walker learns to walk
+    first, then under the robot's conditions)."""
     precision: str = "auto"
     """'auto': bf16 autocast where the CPU multiplies bf16 natively (AMX, AVX-512 BF16), else
     fp32 (and fp32 on a GPU); or 'fp32', 'bf16' (see hardware.choose_precision)."""
@@ -296,6 +299,7 @@ class _TD3Run:
             self.agent.config.exploration_noise,
             0 if cfg.init_policy else self.agent.config.learning_starts,  # random steps
             cfg.curriculum_steps,
+            cfg.curriculum_start,
         )
         if self.in_worker:
             self.collector = WorkerCollector(env, 1, exploration, cfg.seed, self.step, self.episode)
