@@ -1,8 +1,9 @@
 """Draw docs/tensorboard.png, training.md's picture of a run's TensorBoard scalars: each curve
 read back from the event files with TensorBoard's own reader, drawn as its Scalars dashboard
-does (the raw points faint, an exponential moving average over them).
+does (the raw points faint, an exponential moving average over them; a curve of a few
+points, the evaluations, as it is).
 
-    .venv/bin/python docs/make_tensorboard_picture.py RUN/tensorboard [--title TEXT]
+    .venv/bin/python docs/make_tensorboard_picture.py RUN/tensorboard [--title TEXT] [--out PNG]
 """
 
 import argparse
@@ -40,6 +41,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path, help="a run's tensorboard folder")
     parser.add_argument("--title", default="")
+    parser.add_argument("--out", type=Path, default=Path(__file__).with_name("tensorboard.png"))
     args = parser.parse_args()
     events = EventAccumulator(str(args.folder), size_guidance={"scalars": 0})
     events.Reload()
@@ -48,9 +50,11 @@ def main() -> None:
     for ax, tag in zip(axes.flat, tags):
         points = events.Scalars(tag)
         steps, values = [p.step for p in points], [p.value for p in points]
-        ax.plot(steps, values, color="tab:orange", alpha=0.25, linewidth=0.8)
-        marker = "o" if len(points) < 30 else None  # evaluations: a point each
-        ax.plot(steps, smoothed(values), color="tab:orange", linewidth=1.6, marker=marker)
+        if len(points) < 30:  # evaluations: each point as it is
+            ax.plot(steps, values, color="tab:orange", linewidth=1.6, marker="o")
+        else:
+            ax.plot(steps, values, color="tab:orange", alpha=0.25, linewidth=0.8)
+            ax.plot(steps, smoothed(values), color="tab:orange", linewidth=1.6)
         ax.set_title(tag, fontsize=10, loc="left")
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=8)
@@ -59,9 +63,8 @@ def main() -> None:
         ax.axis("off")
     fig.suptitle(args.title or str(args.folder), fontsize=11)
     fig.tight_layout()
-    out = Path(__file__).with_name("tensorboard.png")
-    fig.savefig(out, dpi=80)
-    print(out)
+    fig.savefig(args.out, dpi=80)
+    print(args.out)
 
 
 if __name__ == "__main__":

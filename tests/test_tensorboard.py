@@ -8,7 +8,9 @@ import pty
 import re
 import struct
 import subprocess
+import sys
 import termios
+from pathlib import Path
 
 import pytest
 from processes import WALKER_ROS
@@ -85,6 +87,15 @@ def test_tensorboard_log_names_a_folder_of_runs_as_sb3s(ros, tmp_path):
     assert [v for _, v in returns] == pytest.approx(
         [float(r["return"]) for r in csv_rows(out / "episodes.csv")]
     )
+
+
+def test_the_docs_picture_draws_a_runs_scalars(ros, tmp_path):
+    train(ros, "qlearning", tmp_path / "run", tensorboard=True)
+    script = Path(__file__).parents[1] / "docs" / "make_tensorboard_picture.py"
+    out = tmp_path / "board.png"
+    args = [sys.executable, str(script), str(tmp_path / "run" / "tensorboard"), "--out", str(out)]
+    subprocess.run(args, check=True, capture_output=True)
+    assert out.read_bytes().startswith(b"\x89PNG")
 
 
 def test_no_scalars_unless_asked(ros, tmp_path):
