@@ -1,13 +1,14 @@
-"""Falls over ROS when the policy's answers come late: `sim` (realtime, x4) and `td3_policy`
-in their own processes while busy processes compete for the cores, once per model, in the
-same run. Prints each model's fall rate and mean return over the episodes beside the same
-episodes in lockstep in process (the baseline: same terrains, every answer on time), how often
-the sim stepped with no new command (the episode message's late_steps) and how long those runs
-of held steps were (late_runs), and the same runs in process under the suite's late-command
-rows, to compare. Not a test.
+"""Falls over ROS when the policy's answers come late: `sim` (realtime, x4) and a policy node
+(`td3_policy` unless --policy says another) in their own processes while busy processes
+compete for the cores, once per model, in the same run. Prints each model's fall rate and
+mean return over the episodes beside the same episodes in lockstep in process (the baseline:
+same terrains, every answer on time), how often the sim stepped with no new command (the
+episode message's late_steps) and how long those runs of held steps were (late_runs), and the
+same runs in process under the suite's late-command rows, to compare. Not a test.
 
 Usage: python bench/realtime_under_load.py [--busy 8] [--episodes 20] [--models nominal robust]
-       [--hardcore] [--suite-steps 20000]
+       [--policy td3] [--hardcore] [--suite-steps 20000]
+(--models default: the policy node's own default model.)
 """
 
 from __future__ import annotations
@@ -44,16 +45,18 @@ def busy_processes(n: int) -> list[subprocess.Popen]:
     return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
 
 
-def run_model(model: str, episodes: int, seed: int, rate: float, hardcore: bool) -> list:
-    """Episodes of sim + td3_policy (model) in two processes, as their episode messages say."""
+def run_model(
+    policy: str, model: str, episodes: int, seed: int, rate: float, hardcore: bool
+) -> list:
+    """Episodes of sim + POLICY_policy (model) in two processes, as their episode messages say."""
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)}
     log = ["--log-level", "warn"]
     sim_args = ["-p", f"real_time_factor:={rate}", "-p", f"seed:={seed}", *log]
     sim_args += ["-p", f"hardcore:={str(hardcore).lower()}"]
-    policy_args = ["-p", f"model:={model}", *log]
+    policy_args = [*([] if model == "default" else ["-p", f"model:={model}"]), *log]
     children = [
         subprocess.Popen([WALKER_ROS, "sim", "--ros-args", *sim_args], env=env),
-        subprocess.Popen([WALKER_ROS, "td3_policy", "--ros-args", *policy_args], env=env),
+        subprocess.Popen([WALKER_ROS, f"{policy}_policy", "--ros-args", *policy_args], env=env),
     ]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)
@@ -118,6 +121,7 @@ def main() -> int:
     parser.add_argument("--busy", type=int, default=8, help="busy processes beside (8)")
     parser.add_argument("--episodes", type=int, default=20, help="episodes per model (20)")
     parser.add_argument("--models", nargs="+", default=["nominal", "robust"])
+    parser.add_argument("--policy", default="td3", choices=["td3", "lstm", "dqn", "ga"])
     parser.add_argument("--rate", type=float, default=4.0, help="real_time_factor (4)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--hardcore", action="store_true", help="BipedalWalkerHardcore-v3")
@@ -128,18 +132,21 @@ def main() -> int:
     terrain = "hardcore" if args.hardcore else "normal"
     print(
         f"{cpu_name()}, {os.cpu_count()} cores, {args.busy} busy processes, "
-        f"real_time_factor {args.rate}, {terrain} terrain"
+        f"real_time_factor {args.rate}, {terrain} terrain, {args.policy}_policy"
     )
     load = busy_processes(args.busy)
     try:
         for model in args.models:
-            episodes = run_model(model, args.episodes, args.seed, args.rate, args.hardcore)
+            episodes = run_model(
+                args.policy, model, args.episodes, args.seed, args.rate, args.hardcore
+            )
             falls = sum(e.outcome == "fell" for e in episodes)
             n = max(len(episodes), 1)
             mean = sum(e.episode_return for e in episodes) / n
             runs = sum((Counter(e.late_runs) for e in episodes), Counter())
             steps = sum(e.steps for e in episodes)
-            lockstep = evaluate(load_act("td3", model), n, args.seed, args.hardcore)
+            act = load_act(args.policy, None if model == "default" else model)
+            lockstep = evaluate(act, n, args.seed, args.hardcore)
             print(
                 f"{model:>8}: {falls} of {len(episodes)} episodes fell, mean return {mean:.1f} "
                 f"(lockstep in process: {lockstep.outcomes.count('fell')} fell, mean "

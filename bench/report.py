@@ -170,7 +170,7 @@ def policy_footprint_rows(text: str) -> list[Row]:
 def realtime_under_load_rows(text: str) -> list[Row]:
     setup = line(
         r".*, (?P<busy>\d+) busy processes, real_time_factor (?P<rate>{n}), "
-        r"(?P<terrain>\w+) terrain",
+        r"(?P<terrain>\w+) terrain(, (?P<policy>\w+)_policy)?",
         text,
     )
     models = lines(
@@ -183,7 +183,8 @@ def realtime_under_load_rows(text: str) -> list[Row]:
     rows = [
         (
             f"`bench/realtime_under_load.py`, sim (realtime x{float(setup['rate']):g}) + "
-            f"td3_policy ({model['model']}), 2 processes beside {setup['busy']} busy ones, "
+            f"{setup['policy'] or 'td3'}_policy ({model['model']}), 2 processes beside "
+            f"{setup['busy']} busy ones, "
             f"{setup['terrain']} terrain",
             f"{model['fell']} of {model['episodes']} episodes fell, mean return "
             f"{model['mean']}; {model['held']}",

@@ -123,6 +123,24 @@ def test_td3_runs_the_robust_model_unless_told_otherwise(ros, capfd):
     assert cli_default_policy() == "td3"
 
 
+@pytest.mark.parametrize("policy", ["lstm", "dqn", "ga"])
+def test_a_nominal_learners_node_says_what_to_run_on_a_robot(ros, capfd, tmp_path, policy):
+    """Their shipped models fall when commands come late: the node's console and its `model`
+    parameter's description say so, and name td3_policy; a model of the user's own, not."""
+    from walker_ros.deployment.models import ON_A_ROBOT, default_model
+    from walker_ros.nodes.policy import policy_act
+
+    node = ros.add(PolicyNode, f"{policy}_policy", policy_act(policy))
+    described = node.describe_parameter("model").description
+    assert ON_A_ROBOT[policy] in described and "td3_policy" in described
+    assert ON_A_ROBOT[policy] in capfd.readouterr().err
+    own = tmp_path / default_model(policy).name
+    own.write_bytes(default_model(policy).read_bytes())
+    mine = [Parameter("model", value=str(own))]
+    ros.add(PolicyNode, f"my_{policy}_policy", policy_act(policy), parameter_overrides=mine)
+    assert ON_A_ROBOT[policy] not in capfd.readouterr().err
+
+
 def demo_arguments(argv: list[str]):
     import argparse
 

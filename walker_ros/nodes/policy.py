@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -14,7 +15,13 @@ from std_msgs.msg import Float64MultiArray
 
 from walker_ros import cdr, contract
 from walker_ros.contract import Act
-from walker_ros.deployment.models import SHIPPED, default_model, model_path
+from walker_ros.deployment.models import (
+    MODELS_DIR,
+    ON_A_ROBOT,
+    SHIPPED,
+    default_model,
+    model_path,
+)
 from walker_ros.deployment.policies import load_act, runs_onnx
 from walker_ros.errors import ModelError
 from walker_ros.nodes import stopping
@@ -221,7 +228,8 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
             model = declare(node, "model", "", "none: random actions take no model")
         else:
             default = str(default_model(policy)) if policy in SHIPPED else ""
-            model = declare(node, "model", default, "model file (default: the shipped one)")
+            note = f"; {ON_A_ROBOT[policy]}" if policy in ON_A_ROBOT else ""
+            model = declare(node, "model", default, f"model file (default: the shipped one{note})")
         try:
             with stopping.exits_at_once():  # a KeyboardInterrupt in torch's C++ import aborts
                 act = load_act(policy, model, seed)
@@ -230,6 +238,8 @@ def policy_act(policy: str) -> Callable[[Node], Act]:
         if model:  # the file itself, where the parameter is a shipped name
             shown = model if runs_onnx(policy, model) else model_path(policy, model)
             node.get_logger().info(f"{policy} policy from {shown}")
+            if policy in ON_A_ROBOT and Path(shown).parent == MODELS_DIR:
+                node.get_logger().info(ON_A_ROBOT[policy])
         return act
 
     return make_act

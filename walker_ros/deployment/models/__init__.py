@@ -26,6 +26,17 @@ SHIPPED = {
 }
 
 
+# The policies whose shipped models fall when a robot's commands come late, measured over ROS
+# and in the robustness suite (docs/models.md, "On a real robot"), and what to run instead.
+ON_A_ROBOT = {
+    policy: (
+        "its shipped model is a nominal one, which falls when commands come late (a 40 ms "
+        "delay: 80-100% of episodes); on a real robot run td3_policy (its robust default)"
+    )
+    for policy in ("lstm", "dqn", "ga")
+}
+
+
 def default_model(policy: str) -> Path:
     """Where the shipped default model of `policy` lives (td3: the robust one)."""
     if policy not in SHIPPED:
