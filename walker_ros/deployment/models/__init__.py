@@ -31,7 +31,7 @@ SHIPPED = {
 ON_A_ROBOT = {
     policy: (
         "its shipped model is a nominal one, which falls when commands come late (a 40 ms "
-        "delay: 80-100% of episodes); on a real robot run td3_policy (its robust default)"
+        "delay: 60-100% of episodes); on a real robot run td3_policy (its robust default)"
     )
     for policy in ("lstm", "dqn", "ga")
 }
