@@ -136,7 +136,8 @@ def test_each_ga_stage_file_starts_the_trainer_as_its_recorded_run(
     params_context, run, tmp_path, monkeypatch
 ):
     """All but the generations (the files stop where the recorded runs were stopped by hand)
-    and the ES stage's starting file (a copy of the first stage's best.npz)."""
+    and the ES stage's starting file (a copy of the first stage's best.npz); a setting added
+    since a run was recorded is at its default, which keeps the recorded behaviour (off)."""
     from walker_ros.learning.evolution.evolution import Evolution, EvolutionConfig, EvolvedPolicy
 
     monkeypatch.chdir(tmp_path)
@@ -150,6 +151,11 @@ def test_each_ga_stage_file_starts_the_trainer_as_its_recorded_run(
     record = recorded(run, "evolution")
     for key in ("generations", "init_policy"):
         config.pop(key), record.pop(key, None)
+    defaults = dataclasses.asdict(EvolutionConfig())
+    assert {key: config.pop(key) for key in set(config) - set(record)} == {
+        "reevaluate": 0,  # off: the elite by the generation's own episodes, as recorded
+        "reevaluate_episodes": defaults["reevaluate_episodes"],
+    }
     assert config == record
 
 
