@@ -22,17 +22,22 @@ from walker_ros.nodes.trainer import TrainerNode
 from walker_ros.testing import next_domain_id
 
 # Per learner: each log, its x axis, and the curves it must hold.
+TD3_CURVES = {
+    "episodes": ("step", ("return", "length", "steps_per_s", "critic_loss", "actor_loss")),
+    "evals": ("step", ("mean", "std", "fall_rate")),
+}
 CURVES = {
-    "td3": {
-        "episodes": ("step", ("return", "length", "steps_per_s", "critic_loss", "actor_loss")),
-        "evals": ("step", ("mean", "std", "fall_rate")),
-    },
+    "td3": TD3_CURVES,
+    "lstm": TD3_CURVES,
     "dqn": {
         "episodes": ("step", ("return", "length", "steps_per_s", "loss")),
         "evals": ("step", ("mean", "std", "fall_rate")),
     },
     "ga": {
-        "generations": ("env_steps", ("best", "mean", "median", "worst", "steps_per_s")),
+        "generations": (
+            "env_steps",
+            ("best", "mean", "median", "worst", "shipped_fitness", "steps_per_s"),
+        ),
         "evals": ("env_steps", ("mean", "std", "fall_rate")),  # the shipped candidate's
     },
     "qlearning": {"episodes": ("step", ("return", "length", "steps_per_s"))},

@@ -10,6 +10,15 @@ TINY = {
         "eval_episodes": 1,
         "batch_size": 16,
     },
+    "lstm": {
+        "total_steps": 300,
+        "learning_starts": 20,
+        "eval_interval": 150,
+        "eval_episodes": 1,
+        "batch_size": 16,
+        "lstm.memory": 4,
+        "lstm.units": 8,
+    },
     "dqn": {
         "total_steps": 300,
         "learning_starts": 100,
