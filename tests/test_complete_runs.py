@@ -79,6 +79,25 @@ def test_a_policy_holds_its_first_command_until_the_named_subscribers_match(ros,
     assert bags.info(out).count(f"/{contract.COMMANDS}") > 0  # every one: the next test
 
 
+def test_the_first_command_waits_until_the_first_observation_is_acknowledged(ros, tmp_path):
+    """A reader whose side of the match lags gets the first steps late, in a burst: the sim
+    holds the first answer until every reader acknowledged the first observation."""
+    sim = ros.add_sim(wait_for_subscribers=["recorder"])
+    recorder = ros.add(
+        RecorderNode, parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))]
+    )
+    acknowledged = sim.audience.acknowledged
+    sim.audience.acknowledged = lambda: False  # as a lagging reader's side
+    policy = ros.add(PolicyNode, "random_policy", policy_act("random"))
+    assert ros.spin_until(lambda: sim.unacknowledged and policy.steps > 0)
+    ros.spin_for(0.3)
+    assert sim.physics_steps == 1  # the reset's observation, then nothing: the answer is held
+    sim.audience.acknowledged = acknowledged
+    assert ros.spin_until(lambda: sim.physics_steps > 50)
+    recorder.close()
+    assert len(bags.transitions(tmp_path / "bag")) > 40
+
+
 def complete(bag: Path, steps: int) -> bool:
     """Steps 1..`steps` all there, and a command for each but perhaps the last."""
     (coverage,) = bags.step_coverage(bag)

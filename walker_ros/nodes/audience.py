@@ -8,6 +8,7 @@ graph shows: a message published then reaches each of them (reliable, volatile Q
 
 from __future__ import annotations
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
@@ -43,6 +44,12 @@ class Audience:
                 if name not in present or not matched
             ]
         return missing
+
+    def acknowledged(self) -> bool:
+        """Whether every reader of every publisher acknowledged all it was sent: both sides
+        of each match are up (a reader's side can lag its writer's, and then gets what it
+        missed in a burst, late)."""
+        return all(pub.wait_for_all_acked(Duration(seconds=0)) for pub in self.publishers)
 
     def ready(self) -> bool:
         """Whether every named node matched (then logged); while not, a line every 5 s."""

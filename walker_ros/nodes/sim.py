@@ -161,6 +161,11 @@ class SimNode(Node):
         self.audience = Audience(
             self, audience or [], step_pubs + [self.clock_pub] * self.publish_clock
         )
+        # wait_for_subscribers: no step until every reader acknowledged the first observation
+        # (a reader whose own side matched late gets it in a burst, after later steps of the
+        # other topics: the bag's receive order would not pair them); the answer is held.
+        self.unacknowledged = False
+        self.held_command: bytes | None = None
         if self.audience.names:
             self.audience_timer = self.create_timer(
                 AUDIENCE_PERIOD, self.on_audience_check, clock=STEADY_CLOCK
@@ -339,6 +344,9 @@ class SimNode(Node):
     def on_command(self, data: bytes) -> None:
         if self.sim is None:
             return  # no observation is out yet (wait_for_subscribers): an answer to nothing
+        if self.unacknowledged:  # wait_for_subscribers: the first observation is not in yet
+            self.held_command = data
+            return
         try:
             action, clipped = contract.effort_to_action(cdr.float64_array_data(data))
         except (contract.CommandError, cdr.CdrError) as err:
@@ -394,11 +402,19 @@ class SimNode(Node):
 
     def on_audience_check(self) -> None:
         """wait_for_subscribers: the first episode starts once every named node matched every
-        per-step topic; until then nothing is published (the URDF aside, which is latched)."""
+        per-step topic; until then nothing is published (the URDF aside, which is latched).
+        Then the first command waits until every reader acknowledged the first observation."""
+        if self.unacknowledged:
+            if self.audience.acknowledged():
+                self.audience_timer.cancel()
+                self.unacknowledged = False
+                if self.held_command is not None:
+                    self.on_command(self.held_command)
+            return
         if not self.audience.ready():
             return
-        self.audience_timer.cancel()
         self.reset_episode()
+        self.unacknowledged = True
 
     def on_parameters_set(self, params: list[Parameter]) -> None:
         """A change at run time takes effect (rclpy has checked its type, range and that it
