@@ -405,11 +405,16 @@ class SimNode(Node):
         per-step topic; until then nothing is published (the URDF aside, which is latched).
         Then the first command waits until every reader acknowledged the first observation."""
         if self.unacknowledged:
-            if self.audience.acknowledged():
-                self.audience_timer.cancel()
-                self.unacknowledged = False
-                if self.held_command is not None:
-                    self.on_command(self.held_command)
+            if not self.audience.acknowledged():
+                self.get_logger().info(
+                    "waiting for every reader to acknowledge the first observation",
+                    throttle_duration_sec=5.0,
+                )
+                return
+            self.audience_timer.cancel()
+            self.unacknowledged = False
+            if self.held_command is not None:
+                self.on_command(self.held_command)
             return
         if not self.audience.ready():
             return
