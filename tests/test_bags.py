@@ -17,6 +17,7 @@ from PIL import Image
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
+from replays import replay
 from rosbags.highlevel import AnyReader
 
 from walker_ros import bags, cdr, cli, contract
@@ -143,22 +144,14 @@ def test_export_equals_gymnasium_with_the_recorded_actions(recording, tmp_path):
     target, result = bags.export(out, tmp_path / "transitions")
     assert target.name == "transitions.npz" and result.skipped == 0
     data = np.load(target, allow_pickle=False)
-    for name in ("obs", "action", "reward", "next_obs", "terminated", "truncated"):
-        assert len(data[name]) == len(result) > 200
-
-    env = make_env()
-    obs, _ = env.reset(seed=SEED)
-    ends = []
-    for k in range(len(result)):
-        np.testing.assert_allclose(data["obs"][k], obs, atol=1e-5, rtol=0)
-        obs, reward, terminated, truncated, _ = env.step(data["action"][k])
-        np.testing.assert_allclose(data["next_obs"][k], obs, atol=1e-5, rtol=0)
-        assert data["reward"][k] == pytest.approx(reward, abs=1e-9)
-        assert (data["terminated"][k], data["truncated"][k]) == (terminated, truncated)
-        if terminated or truncated:
-            ends.append("time_limit" if truncated else "fell")
-            obs, _ = env.reset()
-    assert ends == [r.outcome for r in bags.episodes(out).rows]
+    saved = bags.Transitions(**{name: data[name] for name in bags.Transitions.ARRAYS})
+    assert len(saved) == len(result) > 200
+    ends = replay(saved, SEED)
+    assert ends == [bags.OUTCOME_TERMINATES[r.outcome] for r in bags.episodes(out).rows]
+    # Realtime pairing (the latest command before each observation) agrees on a bag heard in
+    # step order, as this one (one process) is.
+    held = bags.transitions(out, mode="realtime")
+    assert held.skipped == 0 and np.array_equal(held.action, result.action)
 
 
 def test_info_prints_what_ros2_bag_info_prints(recording):
@@ -272,6 +265,47 @@ def test_an_observation_out_of_sequence_costs_its_own_transitions_only(
     whole, strayed = bags.transitions(out), bags.transitions(copy)
     assert len(strayed) == len(whole) - 1 and strayed.skipped == whole.skipped + 1
     assert np.array_equal(strayed.stamp, whole.stamp[whole.stamp != 51 * bags.STEP_NS])
+
+
+def test_commands_and_rewards_the_recorder_heard_out_of_step_still_pair(recording, tmp_path):
+    """The recorder hears topics in its own order (seen in recordings under load): the
+    commands answering steps 20-25 each after the next step's reward (the topic fell behind,
+    then two in step 26's window), step 40's answer before its last contact message, step
+    60's reward before its first sensor message. The export is the one in step order."""
+    out, _, _ = recording
+    copy = tmp_path / "heard_out_of_step"
+    sensors = {f"/{topic}" for _, _, topic in contract.SENSOR_TOPICS}
+    with AnyReader([out]) as reader:
+        messages = [(c, raw) for c, _, raw in reader.messages()]
+        step, keys, last_sensor, reward_at = -1, [], {}, {}
+        for i, (connection, raw) in enumerate(messages):
+            if connection.topic in sensors:
+                step = max(step, cdr.stamp_ns(raw) // bags.STEP_NS)
+                last_sensor[step] = i
+            elif connection.topic == f"/{contract.REWARD}":
+                reward_at[step] = i
+            keys.append((step, i))  # the window (the latest step begun), then bag order
+        for i, (connection, _) in enumerate(messages):
+            step = keys[i][0]
+            if connection.topic == f"/{contract.COMMANDS}" and 20 <= step <= 25:
+                keys[i] = (step + 1, reward_at[step + 1] + 0.5)
+            elif connection.topic == f"/{contract.COMMANDS}" and step == 40:
+                keys[i] = (step, last_sensor[step] - 0.5)
+            elif connection.topic == f"/{contract.REWARD}" and step == 60:
+                keys[i] = (step - 1, reward_at[step - 1] + 0.25)
+        with bags.BagWriter(copy) as writer:
+            connections = {
+                c.topic: writer.add_topic(c.topic, c.msgtype) for c in reader.connections
+            }
+            order = sorted(range(len(messages)), key=keys.__getitem__)
+            for t, i in enumerate(order, start=1):
+                connection, raw = messages[i]
+                writer.write(connections[connection.topic], t, raw)
+    assert order != sorted(order)
+    whole, heard = bags.transitions(out), bags.transitions(copy)
+    assert heard.skipped == whole.skipped == 0
+    for name in bags.Transitions.ARRAYS:
+        assert np.array_equal(getattr(heard, name), getattr(whole, name)), name
 
 
 @pytest.mark.slow

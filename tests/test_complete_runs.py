@@ -14,6 +14,7 @@ import pytest
 from processes import Process, wait_for_bag
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from replays import replay
 from rosgraph_msgs.msg import Clock
 
 from walker_ros import bags, contract
@@ -149,7 +150,8 @@ def record_a_run(run_dir: Path) -> tuple[int, str]:
 @pytest.mark.slow
 def test_runs_in_a_row_are_recorded_from_the_first_step(tmp_path):
     """Every step from step 1 and every command: in lockstep the answer to step k makes step
-    k + 1 (the answer to the last, episode over, may still be on its way at the stop)."""
+    k + 1 (the answer to the last, episode over, may still be on its way at the stop). The
+    export holds every transition, whatever order the recorder heard the topics in."""
     for run in range(RUNS):
         run_dir = tmp_path / f"run_{run}"
         run_dir.mkdir()
@@ -158,3 +160,8 @@ def test_runs_in_a_row_are_recorded_from_the_first_step(tmp_path):
         assert complete(run_dir / "bag", steps), (
             f"run {run}: {bags.step_coverage(run_dir / 'bag')}\n{output}"
         )
+        # Every step exports, paired as the sim applied it: Gymnasium replays the bag exactly.
+        result = bags.transitions(run_dir / "bag")
+        assert (len(result), result.skipped) == (steps - 1, 0), f"run {run}"
+        (row,) = bags.episodes(run_dir / "bag").rows
+        assert replay(result, row.seed) == [bags.OUTCOME_TERMINATES[row.outcome]]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import pairwise
 from pathlib import Path
 from typing import Any, ClassVar
@@ -119,16 +119,57 @@ class Transitions:
 
 
 MODES = ("lockstep", "realtime")
+RECENT = 3  # windows a sensor message may still join: a resend, or a neighbour's late message
+REACH = 16  # steps a reward or command may have fallen behind (or run ahead) in the bag
 
 
 @dataclass
-class _Observation:
+class _Window:
+    """The bag's messages from an observation's first sensor message to the next one's."""
+
     stamp: int
-    obs: np.ndarray
-    position: int  # in bag order
-    latest: np.ndarray | None  # the last command before it (what realtime mode holds)
-    reward: float | None = None  # None: a reset observation (or the first in the bag)
-    answer: np.ndarray | None = None  # lockstep: the first command after it
+    slots: dict[str, Any] = field(default_factory=dict)
+    obs: np.ndarray | None = None  # once its six messages are in
+    latest: np.ndarray | None = None  # the last command before it was complete (realtime)
+    rewards: list[float] = field(default_factory=list)
+    answers: list[np.ndarray] = field(default_factory=list)
+
+
+def _settle(windows: list[_Window], items: str, takes) -> None:
+    """Give each window that `takes` them one of `items`, as the sim published them: one a
+    step, in order per topic. The recorder hears the topics in its own order, so a topic that
+    fell behind puts each step's item in the next step's window, until a window holds two;
+    that surplus then goes back along the run to the nearest window left without one (or,
+    an item heard early, forward). A window with none and no surplus near: the item is lost."""
+    buckets = [getattr(w, items) for w in windows]
+    for i, window in enumerate(windows):
+        while len(buckets[i]) > (1 if takes(window) else 0):
+            chain = _chain_to_empty(windows, buckets, takes, i, -1) or _chain_to_empty(
+                windows, buckets, takes, i, +1
+            )
+            if not chain:
+                break
+            for k, nxt in pairwise(chain):  # each one's neighbour item moves into it
+                if nxt > k:
+                    buckets[k].append(buckets[nxt].pop(0))
+                else:
+                    buckets[k].insert(0, buckets[nxt].pop())
+
+
+def _chain_to_empty(windows, buckets, takes, i: int, direction: int) -> list[int]:
+    """The nearest window that takes an item and has none (within REACH consecutive steps of
+    window `i`, in `direction`), then those between that take one, then `i`; [] if none."""
+    chain, k = [], i
+    for _ in range(REACH):
+        j = k + direction
+        if not 0 <= j < len(windows) or abs(windows[j].stamp - windows[k].stamp) != STEP_NS:
+            return []
+        k = j
+        if takes(windows[k]):
+            chain.append(k)
+            if not buckets[k]:
+                return [*reversed(chain), i]
+    return []
 
 
 def transitions(
@@ -137,83 +178,91 @@ def transitions(
     """Rebuild the env's transitions from the sensor, command, reward and episode topics.
 
     Sensors pair by header stamp (the first complete set wins: lockstep resends repeat a
-    stamp). In bag order a reward belongs to the observation just before it; an observation
-    with no reward is a reset observation, which ends no transition. The `episode` message at
-    a stamp ends the episode there: fell/finished -> terminated, time_limit -> truncated,
-    reset -> neither.
+    stamp). A step's reward and its answer (lockstep) belong to the bag's window of that step's
+    observation: from its first sensor message to the next observation's. The recorder hears
+    topics in its own order, so one that landed a window late or early goes back to the
+    neighbour left without one (the sim publishes one of each a step, in order per topic). The
+    `episode` message at a stamp ends the episode there: fell/finished -> terminated,
+    time_limit -> truncated, reset -> neither; the observation after it is a reset observation,
+    which has no reward and ends no transition (so does any observation without a reward).
 
-    Actions, `mode` lockstep: every observation is answered by one command, the first after it
-    in bag order, and that command drives the step from it (the answer to an episode's last
-    observation starts the next episode instead). `mode` realtime: the sim holds the last command,
-    so the action is the latest command before the observation (its command timeout, zero
-    effort after silence, is not in the bag).
+    Actions, `mode` lockstep: every observation is answered by one command, and that command
+    drives the step from it (the answer to an episode's last observation starts the next
+    episode instead). `mode` realtime: the sim holds the last command, so the action is the
+    latest command before the observation (its command timeout, zero effort after silence, is
+    not in the bag).
     """
     from walker_ros import contract
 
     if mode not in MODES:
         raise BagError(f"mode must be one of {MODES}, got {mode!r}")
-    fields = ("joint_states", "imu", "twist", "scan", "contact_1", "contact_2")
-    sensors = dict(
-        zip(
-            (
-                contract.JOINT_STATES,
-                contract.IMU,
-                contract.TWIST,
-                contract.SCAN,
-                *contract.CONTACTS,
-            ),
-            fields,
-        )
-    )
-    pending: dict[int, dict[str, Any]] = {}
-    observations: list[_Observation] = []
+    fields = [f for f, _, _ in contract.SENSOR_TOPICS]
+    sensors = {topic: f for f, _, topic in contract.SENSOR_TOPICS}
+    windows: list[_Window] = []
     ends: dict[int, str] = {}
-    last_done, latest = -1, None
+    latest = None
     topics = [*sensors, contract.COMMANDS, contract.REWARD, contract.EPISODE]
     with Reader(path, namespace) as reader:
-        for position, (topic, _, msg) in enumerate(reader.messages(topics)):
+        for topic, _, msg in reader.messages(topics):
             if topic in sensors:
                 t = contract.stamp_ns(msg.header.stamp)
-                if t == last_done:
-                    continue  # a resend of the observation we have: the sim's last
-                # Any other stamp starts a new observation, even one before the last: a sim
-                # started again, or another one's message, costs only the steps it cuts.
-                slots = pending.setdefault(t, {})
-                slots[sensors[topic]] = msg
-                if len(slots) == len(fields):
-                    for old in [k for k in pending if k <= t]:
-                        del pending[old]
-                    msgs = contract.SensorMessages(
-                        *(slots[f] for f in fields[:4]), (slots["contact_1"], slots["contact_2"])
-                    )
-                    obs = contract.to_observation(msgs)
-                    observations.append(_Observation(t, obs, position, latest))
-                    last_done = t
+                # A stamp not among the last few starts a window, even one before the last: a
+                # sim started again, or another one's message, costs only the steps it cuts.
+                window = next((w for w in windows[-RECENT:] if w.stamp == t), None)
+                if window is None:
+                    window = _Window(t)
+                    windows.append(window)
+                if window.obs is None:
+                    window.slots.setdefault(sensors[topic], msg)
+                    if len(window.slots) == len(fields):
+                        slots = window.slots
+                        msgs = contract.SensorMessages(
+                            *(slots[f] for f in fields[:4]),
+                            (slots["contact_1"], slots["contact_2"]),
+                        )
+                        window.obs, window.latest, window.slots = (
+                            contract.to_observation(msgs),
+                            latest,
+                            {},
+                        )
             elif topic == contract.COMMANDS:
                 try:
-                    action = contract.effort_to_action(msg.data)[0]
+                    latest = contract.effort_to_action(msg.data)[0]
                 except contract.CommandError:
                     continue  # the sim rejected it too
-                latest = action
-                if observations and observations[-1].answer is None:
-                    observations[-1].answer = action
+                if windows:
+                    windows[-1].answers.append(latest)
             elif topic == contract.REWARD:
-                if observations and observations[-1].reward is None:
-                    observations[-1].reward = float(msg.data)
+                if windows:
+                    windows[-1].rewards.append(float(msg.data))
             else:
                 ends[contract.stamp_ns(msg.header.stamp)] = contract.episode_summary(msg).outcome
 
+    resets = {end + STEP_NS for end in ends}
+    _settle(windows, "rewards", lambda w: w.stamp not in resets)
+    _settle(windows, "answers", lambda w: True)
     rows, skipped = [], 0
-    for before, after in pairwise(observations):
-        if after.reward is None:
+    for before, after in pairwise(windows):
+        if not after.rewards:
             continue  # a reset: no transition leads to it
-        action = before.answer if mode == "lockstep" else after.latest
-        if after.stamp - before.stamp != STEP_NS or action is None:
+        if mode == "lockstep":
+            # Two answers nobody else lacks: a first command held until every reader had the
+            # first observation, then replaced (the sim applies the last one).
+            action = before.answers[-1] if before.answers else None
+        else:
+            action = after.latest
+        if (
+            after.stamp - before.stamp != STEP_NS
+            or before.obs is None
+            or after.obs is None
+            or len(after.rewards) > 1
+            or action is None
+        ):
             skipped += 1
             continue
         terminated, truncated = OUTCOME_TERMINATES.get(ends.get(after.stamp, ""), (False, False))
         rows.append(
-            (before.obs, action, after.reward, after.obs, terminated, truncated, after.stamp)
+            (before.obs, action, after.rewards[0], after.obs, terminated, truncated, after.stamp)
         )
     n = len(rows)
     columns = list(zip(*rows)) if rows else [[]] * 7
