@@ -20,6 +20,28 @@ def test_unknown_verb_is_a_usage_error(capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
+def test_every_executable_prints_its_usage_for_help_and_starts_nothing(tmp_path, capsys):
+    from walker_ros.executables import EXECUTABLES
+    from walker_ros.nodes import entry
+
+    for name in EXECUTABLES:
+        for args in ([name, "--help"], [name, "-h", "--ros-args", "-p", "seed:=1"]):
+            assert entry.start(name, args) == 0
+            text = capsys.readouterr().out
+            assert text.startswith(f"usage: ros2 run walker_ros {name} ")
+            assert f"`ros2 param describe /{name} NAME`" in " ".join(text.split()), text
+    assert not entry.help_asked(["--ros-args", "-r", "__node:=x", "-h"])  # a ROS argument
+    assert entry.help_asked(["--ros-args", "-r", "__node:=x", "--", "--help"])
+    # As a process, the recorder's --help writes no bag (it used to start recording).
+    for argv in (
+        [str(WALKER_ROS), "recorder", "--help"],
+        [str(WALKER_ROS.with_name("recorder")), "-h"],
+    ):
+        out = subprocess.run(argv, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        assert out.returncode == 0 and out.stdout.startswith("usage: "), out.stderr
+    assert not list(tmp_path.iterdir())
+
+
 def test_ros_arguments_pass_through_and_bad_parameters_end_in_one_line():
     out = subprocess.run(
         [str(WALKER_ROS), "sim", "--ros-args", "-p", "mode:=fast", "-r", "__ns:=/w1"],

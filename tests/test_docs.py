@@ -757,6 +757,17 @@ def test_every_relative_link_resolves():
     assert not problems, "\n".join(problems)
 
 
+def test_every_executables_help_names_a_heading_that_exists():
+    """`NAME --help` points at the docs of its parameters: each place resolves."""
+    from walker_ros.nodes.entry import usage
+
+    links = {
+        re.search(r"(docs/\S+#[\w-]+)", " ".join(usage(n).split())).group(1) for n in EXECUTABLES
+    }
+    problems = link_problems(ROOT / "README.md", "".join(f"[x]({link})\n" for link in links))
+    assert len(links) >= 4 and not problems, problems
+
+
 def pytest_examples() -> dict[str, list[str]]:
     """The python blocks that are test files (they define `test_` functions): text -> where."""
     examples: dict[str, list[str]] = {}

@@ -8,7 +8,7 @@ import sys
 
 from walker_ros.errors import ModelError
 from walker_ros.evaluation.fanout import FanoutError
-from walker_ros.executables import EXECUTABLES
+from walker_ros.executables import EXECUTABLES, SUMMARIES
 from walker_ros.nodes import entry
 
 # Tool verbs: module with add_arguments(parser) and main(args) -> exit code.
@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     verbs = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for name in EXECUTABLES:
-        verbs.add_parser(name, help=f"run the {name} node ([--ros-args ...] pass through)")
+        verbs.add_parser(name, help=f"{SUMMARIES[name]} (node; --ros-args ... pass through)")
     tools = {}
     for name, module in TOOLS.items():
         tools[name] = importlib.import_module(module)

@@ -7,11 +7,12 @@ import contextlib
 import importlib
 import os
 import sys
+import textwrap
 from collections.abc import Callable
 from functools import partial
 from typing import NoReturn
 
-from walker_ros.executables import EXECUTABLES
+from walker_ros.executables import EXECUTABLES, SUMMARIES
 from walker_ros.nodes import stopping
 
 
@@ -32,8 +33,49 @@ def use_own_ros_libraries() -> None:
         os.execve(sys.executable, sys.orig_argv, {**os.environ, "LD_LIBRARY_PATH": path})
 
 
+# Where each executable's parameters are documented, with their defaults and descriptions.
+PARAMETER_DOCS = {
+    "sim": "docs/parameters.md#sim",
+    "trainer": "docs/training.md#trainer-parameters",
+    "recorder": "docs/parameters.md#recorder",
+}
+
+
+def help_asked(args: list[str]) -> bool:
+    """`-h` or `--help` among the executable's own arguments (outside `--ros-args ... --`)."""
+    ros_args = False
+    for arg in args:
+        if arg == "--ros-args":
+            ros_args = True
+        elif arg == "--":
+            ros_args = False
+        elif not ros_args and arg in ("-h", "--help"):
+            return True
+    return False
+
+
+def usage(name: str) -> str:
+    """What `NAME --help` prints: how to run it, what it does, where its parameters are."""
+    docs = PARAMETER_DOCS.get(name, "docs/parameters.md#policy-nodes")
+    summary = SUMMARIES[name]
+    about = (
+        f"{summary[0].upper()}{summary[1:]}. Its parameters, with their defaults and "
+        f"meaning: {docs} in walker_ros's source; while it runs, `ros2 param list /{name}` and "
+        f"`ros2 param describe /{name} NAME`."
+    )
+    return (
+        f"usage: ros2 run walker_ros {name} [--ros-args -p NAME:=VALUE ...]\n"
+        f"   or: walker-ros {name} [--ros-args -p NAME:=VALUE ...]\n\n"
+        f"{textwrap.fill(about, 79, break_on_hyphens=False)}\n"
+    )
+
+
 def start(name: str, args: list[str] | None = None) -> int:
-    """Run the executable `name` (EXECUTABLES); stopped before its node exists: exit code 0."""
+    """Run the executable `name` (EXECUTABLES); stopped before its node exists: exit code 0.
+    `-h`/`--help` prints its usage instead, starting nothing."""
+    if help_asked((sys.argv if args is None else args)[1:]):
+        print(usage(name), end="")
+        return 0
     use_own_ros_libraries()
     stopping.install()
     try:
