@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -15,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from walker_ros import bags
+from walker_ros.nodes.spin import SHM_FOLDER, fast_dds_lock_held
 
 WALKER_ROS = Path(sys.executable).with_name("walker-ros")
 
@@ -63,18 +65,54 @@ class Process:
         return False
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
-        """Send `sig` and wait for the exit code (SIGKILL after `timeout` s)."""
+        """Send `sig` and wait for the exit code (`kill` after `timeout` s)."""
+        if sig == signal.SIGKILL:
+            return self.kill()
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
         try:
             return self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
-            return self.proc.wait()
+            return self.kill()
+
+    def kill(self) -> int:
+        """SIGKILL, then remove the shared memory it leaves (`remove_left_by`)."""
+        left = fast_dds_files(self.proc.pid) if self.proc.poll() is None else set()
+        self.proc.kill()
+        code = self.proc.wait()
+        remove_left_by(left)
+        return code
 
     def output(self) -> str:
         self.reader.join(timeout=5)
         return "".join(self.lines)
+
+
+def fast_dds_files(pid: int) -> set[Path]:
+    """The Fast DDS shared-memory segments and ports that process `pid` has mapped."""
+    try:
+        maps = Path(f"/proc/{pid}/maps").read_text()
+    except OSError:  # gone, or not Linux
+        return set()
+    return {Path(path) for path in re.findall(r"(/dev/shm/fastrtps_\S+)", maps)}
+
+
+def remove_left_by(files: set[Path]) -> None:
+    """What `fastdds shm clean` does, for these files only: one whose lock no live process
+    holds (its owner was SIGKILLed) goes, with its lock files and a port's mutex. A SIGKILLed
+    node leaves its own (0.5 MB of memory each, for good), and a new participant that opens a
+    damaged port left behind can crash (eProsima/Fast-DDS#6501)."""
+    for file in files:
+        lock = file.with_name(f"{file.name}_el")
+        if not lock.exists() or fast_dds_lock_held(lock):
+            continue
+        for path in (
+            file,
+            lock,
+            file.with_name(f"{file.name}_sl"),
+            SHM_FOLDER / f"sem.{file.name}_mutex",
+        ):
+            path.unlink(missing_ok=True)
 
 
 def wait_for_bag(

@@ -140,7 +140,7 @@ def record_a_run(run_dir: Path) -> tuple[int, str]:
     finally:
         for p in processes:
             if p.proc.poll() is None:
-                p.proc.kill()
+                p.kill()
     output = "\n".join(p.output() for p in processes)
     assert recorded, f"{bags.step_coverage(out)}\n{output}"
     assert codes == [0, 0, 0], output

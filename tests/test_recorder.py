@@ -262,11 +262,10 @@ def run_walker(ros, tmp_path, out, sig):
                 out, tmp_path, lambda b: bags.info(b).count("/joint_states") >= steps
             )
             assert flushed, recorder.output()
-        recorder.proc.send_signal(sig)
-        code = recorder.proc.wait(timeout=20)
+        code = recorder.stop(sig)
     finally:
         if recorder.proc.poll() is None:
-            recorder.proc.kill()
+            recorder.kill()
     return code, recorder.output(), sim
 
 

@@ -1,14 +1,11 @@
 """The sim node in-process: it equals a plain Gymnasium env and survives bad input."""
 
-import os
 import resource
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from processes import Process
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
@@ -203,20 +200,16 @@ def test_policy_started_before_or_after_the_sim_gets_going(ros, policy_first):
 
 
 @pytest.mark.slow
-def test_a_killed_and_restarted_sim_gets_the_running_policy_going_again(ros):
+def test_a_killed_and_restarted_sim_gets_the_running_policy_going_again(ros, tmp_path):
     """The sim process dies mid-episode (SIGKILL) and a new sim, whose stamps start over,
     takes its place: the policy that kept running answers it."""
     policy = ros.add(PolicyNode, "random_policy", policy_act("random"))
-    walker_ros = Path(sys.executable).with_name("walker-ros")
-    sim_process = subprocess.Popen(
-        [str(walker_ros), "sim", "--ros-args", "-p", "mode:=lockstep", "--log-level", "warn"],
-        env={**os.environ, "ROS_DOMAIN_ID": str(ros.domain_id)},
-    )
+    args = ["sim", "--ros-args", "-p", "mode:=lockstep", "--log-level", "warn"]
+    sim_process = Process(args, ros.domain_id, tmp_path)
     try:
-        assert ros.spin_until(lambda: policy.steps > 200, timeout=30)
+        assert ros.spin_until(lambda: policy.steps > 200, timeout=30), sim_process.output()
     finally:
         sim_process.kill()
-        sim_process.wait(timeout=10)
     ros.spin_for(0.3)
     before = policy.steps
     sim = ros.add(SimNode, parameter_overrides=lockstep(resend_period=0.2))

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -24,6 +26,8 @@ from walker_ros.nodes import stopping
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 STOP_POLL_PERIOD = 0.05  # s: how often a spinning executable looks for a stop request
 HAND_OVER_TIMEOUT = 0.5  # s a stop waits for the subscribers to acknowledge the last messages
+SHM_FOLDER = Path("/dev/shm")  # Fast DDS's shared-memory files (Linux)
+HALF_MADE_AGE_S = 10.0  # s an empty port file stands before it counts as its dead creator's
 
 
 class StartupError(Exception):
@@ -31,8 +35,55 @@ class StartupError(Exception):
 
 
 def keep_discovery_local() -> None:
-    """DDS discovery stays on this machine unless the user chose otherwise."""
+    """DDS discovery stays on this machine unless the user chose otherwise; and a Fast DDS
+    port that a killed process left half made is cleared first (`clear_half_made_ports`)."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    for port in clear_half_made_ports():
+        print(
+            f"warning: removed {port}: a Fast DDS shared-memory port that a process killed while "
+            "creating it left empty (a new node waited on it forever)",
+            file=sys.stderr,
+        )
+
+
+def clear_half_made_ports(folder: Path | None = None, age_s: float = HALF_MADE_AGE_S) -> list[Path]:
+    """Remove Fast DDS shared-memory ports (`fastrtps_portN`) empty for `age_s` whose lock no
+    live process holds. A process SIGKILLed while creating one leaves the file at size 0, and
+    every participant that later reaches that port number spins in boost's open_or_create,
+    waiting for an initialisation that never comes: rclpy.init never returns. A live creator
+    sizes its file within microseconds of making it."""
+    removed = []
+    now = time.time()
+    for port in (folder or SHM_FOLDER).glob("fastrtps_port*"):
+        if not re.fullmatch(r"fastrtps_port\d+", port.name):
+            continue  # a lock file, or a port's mutex
+        try:
+            info = port.stat()
+            if (
+                info.st_size
+                or now - info.st_mtime < age_s
+                or fast_dds_lock_held(port.with_name(f"{port.name}_el"))
+            ):
+                continue
+            port.unlink()
+        except OSError:  # gone meanwhile, or another user's
+            continue
+        removed.append(port)
+    return removed
+
+
+def fast_dds_lock_held(lock: Path) -> bool:
+    """Whether a live process holds Fast DDS's lock file `lock` (it does while it runs)."""
+    import fcntl  # POSIX: where /dev/shm is
+
+    try:
+        with lock.open("rb") as file:
+            fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except FileNotFoundError:
+        return False
+    except OSError:
+        return True
+    return False
 
 
 def spin_until_done(executor: Executor, done: Future, context: Context | None = None) -> None:
