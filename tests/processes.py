@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from walker_ros import bags
-from walker_ros.nodes.spin import SHM_FOLDER, fast_dds_lock_held
+from walker_ros.nodes.spin import fast_dds_lock_held
 
 WALKER_ROS = Path(sys.executable).with_name("walker-ros")
 
@@ -89,30 +89,25 @@ class Process:
 
 
 def fast_dds_files(pid: int) -> set[Path]:
-    """The Fast DDS shared-memory segments and ports that process `pid` has mapped."""
+    """The Fast DDS shared-memory data segments (`fastrtps_<16 hex digits>`) that process `pid`
+    has mapped: its own, and those of the peers it reads from."""
     try:
         maps = Path(f"/proc/{pid}/maps").read_text()
     except OSError:  # gone, or not Linux
         return set()
-    return {Path(path) for path in re.findall(r"(/dev/shm/fastrtps_\S+)", maps)}
+    return {Path(path) for path in re.findall(r"(/dev/shm/fastrtps_[0-9a-f]{16})\s", maps)}
 
 
 def remove_left_by(files: set[Path]) -> None:
-    """What `fastdds shm clean` does, for these files only: one whose lock no live process
-    holds (its owner was SIGKILLed) goes, with its lock files and a port's mutex. A SIGKILLed
-    node leaves its own (0.5 MB of memory each, for good), and a new participant that opens a
-    damaged port left behind can crash (eProsima/Fast-DDS#6501)."""
+    """What `fastdds shm clean` does, for these data segments only: one whose lock no live
+    process holds (its owner was SIGKILLed) goes, with its lock file; a SIGKILLed node leaves
+    its own (0.5 MB of memory each, for good). Ports are not touched: live peers may still
+    write to a dead one's, and Fast DDS reclaims a port when a new participant opens it."""
     for file in files:
         lock = file.with_name(f"{file.name}_el")
-        if not lock.exists() or fast_dds_lock_held(lock):
-            continue
-        for path in (
-            file,
-            lock,
-            file.with_name(f"{file.name}_sl"),
-            SHM_FOLDER / f"sem.{file.name}_mutex",
-        ):
-            path.unlink(missing_ok=True)
+        if lock.exists() and not fast_dds_lock_held(lock):
+            file.unlink(missing_ok=True)
+            lock.unlink(missing_ok=True)
 
 
 def wait_for_bag(

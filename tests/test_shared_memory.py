@@ -1,4 +1,4 @@
-"""Fast DDS's shared memory after a SIGKILL: the tests remove what a killed node leaves, and
+"""Fast DDS's shared memory after a SIGKILL: the tests remove the memory a killed node leaves, and
 every node clears a port that a process killed while creating it left empty (which made every
 later node on the machine hang in rclpy.init)."""
 
@@ -16,8 +16,9 @@ from walker_ros.nodes import spin
 
 
 def test_a_sigkilled_node_leaves_no_shared_memory_but_its_peers_keep_theirs(ros, tmp_path):
-    """A SIGKILLed process leaves its Fast DDS segments and ports in /dev/shm; the tests'
-    `Process.kill` removes them, and only them: a live peer's (this test's) stay."""
+    """A SIGKILLed process leaves its Fast DDS data segment in /dev/shm; the tests'
+    `Process.kill` removes it, and only it: a live peer's (this test's) stays, and so do the
+    ports (Fast DDS reclaims them)."""
     ros.add(Node, "peer")
     process = Process(["sim", "--ros-args", "--log-level", "info"], ros.domain_id, tmp_path)
     assert process.wait_for("sim ready", 60), process.output()
@@ -25,13 +26,14 @@ def test_a_sigkilled_node_leaves_no_shared_memory_but_its_peers_keep_theirs(ros,
     own = {Path(os.readlink(fd)).name.removesuffix("_el") for fd in fds.iterdir()}
     mapped = fast_dds_files(process.proc.pid)
     assert ros.spin_until(lambda: len(mapped | fast_dds_files(process.proc.pid)) > len(mapped))
-    mapped = fast_dds_files(process.proc.pid)  # by now the peer's port too
+    mapped = fast_dds_files(process.proc.pid)  # by now the peer's segment too
     owned = {f for f in mapped if f.name in own}
     others = mapped - owned
     assert owned and others, mapped
+    ports = [Path("/dev/shm", name) for name in own if name.startswith("fastrtps_port")]
     process.kill()
     assert not [f for f in owned if f.exists()]
-    assert all(f.exists() for f in others)
+    assert all(f.exists() for f in [*others, *ports]) and ports
 
 
 def test_a_port_left_empty_by_its_dead_creator_is_cleared_and_nothing_else(tmp_path):
