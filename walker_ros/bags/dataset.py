@@ -120,7 +120,7 @@ class Transitions:
 
 MODES = ("lockstep", "realtime")
 RECENT = 3  # windows a sensor message may still join: a resend, or a neighbour's late message
-REACH = 16  # steps a reward or command may have fallen behind (or run ahead) in the bag
+REACH = 500  # steps a topic may fall behind (or run ahead) in the bag: runs of 21 were seen
 
 
 @dataclass
