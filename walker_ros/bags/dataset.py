@@ -183,8 +183,9 @@ def transitions(
     topics in its own order, so one that landed a window late or early goes back to the
     neighbour left without one (the sim publishes one of each a step, in order per topic). The
     `episode` message at a stamp ends the episode there: fell/finished -> terminated,
-    time_limit -> truncated, reset -> neither; the observation after it is a reset observation,
-    which has no reward and ends no transition (so does any observation without a reward).
+    time_limit -> truncated, reset -> neither; the observation after it, and a sim's first
+    (step 1), is a reset observation, which has no reward and ends no transition (so does any
+    observation without a reward).
 
     Actions, `mode` lockstep: every observation is answered by one command, and that command
     drives the step from it (the answer to an episode's last observation starts the next
@@ -238,7 +239,7 @@ def transitions(
             else:
                 ends[contract.stamp_ns(msg.header.stamp)] = contract.episode_summary(msg).outcome
 
-    resets = {end + STEP_NS for end in ends}
+    resets = {STEP_NS} | {end + STEP_NS for end in ends}  # a sim's clock starts at step 1
     _settle(windows, "rewards", lambda w: w.stamp not in resets)
     _settle(windows, "answers", lambda w: True)
     rows, skipped = [], 0
