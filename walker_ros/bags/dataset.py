@@ -180,8 +180,8 @@ def transitions(
     Sensors pair by header stamp (the first complete set wins: lockstep resends repeat a
     stamp). A step's reward and its answer (lockstep) belong to the bag's window of that step's
     observation: from its first sensor message to the next observation's. The recorder hears
-    topics in its own order, so one that landed a window late or early goes back to the
-    neighbour left without one (the sim publishes one of each a step, in order per topic). The
+    topics in its own order, so one that landed windows late (or early) goes back to the
+    nearest window left without one (the sim publishes one of each a step, in order per topic). The
     `episode` message at a stamp ends the episode there: fell/finished -> terminated,
     time_limit -> truncated, reset -> neither; the observation after it, and a sim's first
     (step 1), is a reset observation, which has no reward and ends no transition (so does any
