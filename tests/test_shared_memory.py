@@ -65,7 +65,7 @@ def test_every_node_clears_such_a_port_before_it_starts_and_says_so(tmp_path, mo
     old = time.time() - 2 * spin.HALF_MADE_AGE_S
     os.utime(dead, (old, old))
     monkeypatch.setattr(spin, "SHM_FOLDER", tmp_path)
-    spin.keep_discovery_local()  # what spin.run and the test harness call before rclpy.init
+    spin.prepare_dds()  # what spin.run and the test harness call before rclpy.init
     assert not dead.exists()
     err = capsys.readouterr().err
     assert err.startswith(f"warning: removed {dead}: ") and err.count("\n") == 1

@@ -34,9 +34,10 @@ class StartupError(Exception):
     """A user error found while starting a node (bad parameter, bad model file)."""
 
 
-def keep_discovery_local() -> None:
-    """DDS discovery stays on this machine unless the user chose otherwise; and a Fast DDS
-    port that a killed process left half made is cleared first (`clear_half_made_ports`)."""
+def prepare_dds() -> None:
+    """Before rclpy.init: DDS discovery stays on this machine unless the user chose otherwise,
+    and a Fast DDS port that a killed process left half made is cleared
+    (`clear_half_made_ports`)."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     for port in clear_half_made_ports():
         print(
@@ -147,7 +148,7 @@ def run(
     EventsExecutor.spin() ignores timers and signals in these wheels.
     """
     stopping.install()
-    keep_discovery_local()
+    prepare_dds()
     node = None
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

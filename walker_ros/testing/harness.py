@@ -22,7 +22,7 @@ from walker_ros.contract import Act
 from walker_ros.evaluation.results import Evaluation
 from walker_ros.nodes.policy import PolicyNode, policy_node
 from walker_ros.nodes.sim import SimNode
-from walker_ros.nodes.spin import STEADY_CLOCK, keep_discovery_local, spin_until_done
+from walker_ros.nodes.spin import STEADY_CLOCK, prepare_dds, spin_until_done
 
 N = TypeVar("N", bound=Node)
 OnEpisode = Callable[[int, float, str, int], None]
@@ -33,7 +33,7 @@ class RosHarness:
     with `add` is destroyed by `close` (or at the end of a `with` block)."""
 
     def __init__(self, domain_id: int | None = None):
-        keep_discovery_local()
+        prepare_dds()
         self.domain_id = domain_id
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
