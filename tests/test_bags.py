@@ -148,10 +148,12 @@ def test_export_equals_gymnasium_with_the_recorded_actions(recording, tmp_path):
     assert len(saved) == len(result) > 200
     ends = replay(saved, SEED)
     assert ends == [bags.OUTCOME_TERMINATES[r.outcome] for r in bags.episodes(out).rows]
-    # Realtime pairing (the latest command before each observation) agrees on a bag heard in
-    # step order, as this one (one process) is.
-    held = bags.transitions(out, mode="realtime")
-    assert held.skipped == 0 and np.array_equal(held.action, result.action)
+    # Without the applied efforts, both pairings of the commands agree on a bag heard in step
+    # order, as this one (one process) is.
+    unstamped = tmp_path / "unstamped"
+    heard_out_of_step(out, unstamped, lambda *_: None, drop=frozenset({f"/{contract.APPLIED}"}))
+    for mode in bags.MODES:
+        assert_same_transitions(bags.transitions(unstamped, mode=mode), result)
 
 
 def test_info_prints_what_ros2_bag_info_prints(recording):
@@ -267,45 +269,86 @@ def test_an_observation_out_of_sequence_costs_its_own_transitions_only(
     assert np.array_equal(strayed.stamp, whole.stamp[whole.stamp != 51 * bags.STEP_NS])
 
 
-def test_commands_and_rewards_the_recorder_heard_out_of_step_still_pair(recording, tmp_path):
-    """The recorder hears topics in its own order (seen in recordings under load): the
-    commands answering steps 20-25 each after the next step's reward (the topic fell behind,
-    then two in step 26's window), step 40's answer before its last contact message, step
-    60's reward before its first sensor message. The export is the one in step order."""
-    out, _, _ = recording
-    copy = tmp_path / "heard_out_of_step"
+def heard_out_of_step(out: Path, copy: Path, moves, drop: frozenset[str] = frozenset()) -> bool:
+    """Write `copy` of bag `out` as a recorder could have heard it: each message gets the key
+    (window, position) of its place, the step its window began and its index in bag order,
+    and `moves(topic, step, at)` may give it another one (`at(step)`: where that step's
+    first sensor, last sensor and reward messages are); topics in `drop` are left out.
+    Returns whether any message moved."""
     sensors = {f"/{topic}" for _, _, topic in contract.SENSOR_TOPICS}
     with AnyReader([out]) as reader:
-        messages = [(c, raw) for c, _, raw in reader.messages()]
-        step, keys, last_sensor, reward_at = -1, [], {}, {}
+        messages = [(c, raw) for c, _, raw in reader.messages() if c.topic not in drop]
+        step, keys, places = -1, [], {}
         for i, (connection, raw) in enumerate(messages):
             if connection.topic in sensors:
-                step = max(step, cdr.stamp_ns(raw) // bags.STEP_NS)
-                last_sensor[step] = i
+                stamp = cdr.stamp_ns(raw) // bags.STEP_NS
+                if stamp > step:
+                    step = stamp
+                    places[step] = {"first_sensor": i}
+                places[step]["last_sensor"] = i
             elif connection.topic == f"/{contract.REWARD}":
-                reward_at[step] = i
-            keys.append((step, i))  # the window (the latest step begun), then bag order
+                places[step]["reward"] = i
+            keys.append((step, i))
         for i, (connection, _) in enumerate(messages):
-            step = keys[i][0]
-            if connection.topic == f"/{contract.COMMANDS}" and 20 <= step <= 25:
-                keys[i] = (step + 1, reward_at[step + 1] + 0.5)
-            elif connection.topic == f"/{contract.COMMANDS}" and step == 40:
-                keys[i] = (step, last_sensor[step] - 0.5)
-            elif connection.topic == f"/{contract.REWARD}" and step == 60:
-                keys[i] = (step - 1, reward_at[step - 1] + 0.25)
+            keys[i] = moves(connection.topic.lstrip("/"), keys[i][0], places.__getitem__) or keys[i]
         with bags.BagWriter(copy) as writer:
             connections = {
-                c.topic: writer.add_topic(c.topic, c.msgtype) for c in reader.connections
+                c.topic: writer.add_topic(c.topic, c.msgtype)
+                for c in reader.connections
+                if c.topic not in drop
             }
             order = sorted(range(len(messages)), key=keys.__getitem__)
             for t, i in enumerate(order, start=1):
                 connection, raw = messages[i]
                 writer.write(connections[connection.topic], t, raw)
-    assert order != sorted(order)
-    whole, heard = bags.transitions(out), bags.transitions(copy)
-    assert heard.skipped == whole.skipped == 0
+    return order != sorted(order)
+
+
+def assert_same_transitions(a: bags.Transitions, b: bags.Transitions) -> None:
+    assert a.skipped == b.skipped == 0
     for name in bags.Transitions.ARRAYS:
-        assert np.array_equal(getattr(heard, name), getattr(whole, name)), name
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_applied_efforts_pair_each_action_by_its_stamp(recording, tmp_path):
+    """The sim stamps the efforts it stepped with, so the commands are not needed: without
+    them, with step 30-35's applied efforts heard before their observation's first sensor
+    message and step 50's after the next step's reward, the export is the one in step order."""
+    out, _, _ = recording
+
+    def moves(topic, step, at):
+        if topic == contract.APPLIED and 30 <= step <= 35:
+            return (step, at(step)["first_sensor"] - 0.5)
+        if topic == contract.APPLIED and step == 50:
+            return (step + 1, at(step + 1)["reward"] + 0.5)
+        return None
+
+    copy = tmp_path / "heard_out_of_step"
+    assert heard_out_of_step(out, copy, moves, drop=frozenset({f"/{contract.COMMANDS}"}))
+    assert_same_transitions(bags.transitions(copy), bags.transitions(out))
+
+
+def test_commands_and_rewards_the_recorder_heard_out_of_step_still_pair(recording, tmp_path):
+    """A bag without applied efforts (recorded before the sim sent them) pairs the commands by
+    the windows they were heard in, which the recorder hears in its own order (seen in
+    recordings under load): the commands answering steps 20-25 each after the next step's
+    reward (the topic fell behind, then two in step 26's window), step 40's answer before its
+    last contact message, step 60's reward before its first sensor message. The export is the
+    one in step order, and the stamped one."""
+    out, _, _ = recording
+
+    def moves(topic, step, at):
+        if topic == contract.COMMANDS and 20 <= step <= 25:
+            return (step + 1, at(step + 1)["reward"] + 0.5)
+        if topic == contract.COMMANDS and step == 40:
+            return (step, at(step)["last_sensor"] - 0.5)
+        if topic == contract.REWARD and step == 60:
+            return (step - 1, at(step - 1)["reward"] + 0.25)
+        return None
+
+    copy = tmp_path / "heard_out_of_step"
+    assert heard_out_of_step(out, copy, moves, drop=frozenset({f"/{contract.APPLIED}"}))
+    assert_same_transitions(bags.transitions(copy), bags.transitions(out))
 
 
 @pytest.mark.slow

@@ -100,6 +100,15 @@ def test_small_messages_equal_rclpy_serialization():
     assert cdr.stamp_ns(stamp) == contract.stamp_ns(t)
 
 
+def test_applied_efforts_equal_rclpy_serialization():
+    t = contract.stamp(1234567)
+    efforts = [80.0, -3.5, 0.0, -80.0]
+    expected = JointState(name=list(contract.JOINT_NAMES), effort=efforts)
+    expected.header.stamp = t
+    data = cdr.AppliedEncoder().encode(efforts, t)
+    assert deserialize_message(data, JointState) == expected
+
+
 @pytest.mark.parametrize("data", [[], [1.0], [80.0, -80.0, 0.5, math.nan], list(range(7))])
 @pytest.mark.parametrize("dims", [0, 2])
 def test_command_reader_takes_any_layout(data, dims):

@@ -66,6 +66,7 @@ def test_a_delay_of_n_shifts_the_applied_efforts_by_n_steps(delay):
     for command, late in zip(sent, applied):
         x, y = w.step(command), sim.step(late)
         assert x.state == y.state and x.reward == y.reward
+        assert np.array_equal(w.applied, late)  # what the sim reports applied
         if x.done:
             break
     assert w.episode_steps > 50

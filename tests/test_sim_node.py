@@ -10,6 +10,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -20,12 +21,14 @@ from walker_ros.robot.walker_env import make_env
 
 
 class Listener(Node):
-    """Collects rewards, episode summaries and the clock."""
+    """Collects rewards, episode summaries, the clock and the applied efforts (by stamp)."""
 
     def __init__(self, **kwargs):
         super().__init__("listener", **kwargs)
         self.rewards, self.episodes, self.clock = [], [], []
+        self.applied: dict[int, list[float]] = {}
         qos = contract.STEP_QOS
+        self.create_subscription(JointState, contract.APPLIED, self.on_applied, qos)
         self.create_subscription(
             Float64, contract.REWARD, lambda m: self.rewards.append(m.data), qos
         )
@@ -38,6 +41,10 @@ class Listener(Node):
         self.create_subscription(
             Clock, contract.CLOCK, lambda m: self.clock.append(contract.stamp_ns(m.clock)), qos
         )
+
+    def on_applied(self, msg: JointState) -> None:
+        assert list(msg.name) == list(contract.JOINT_NAMES)
+        self.applied[contract.stamp_ns(msg.header.stamp)] = list(msg.effort)
 
 
 def scripted(actions, seen):
@@ -120,6 +127,7 @@ def test_clock_and_stamps_never_go_back_across_resets(ros):
 
 def test_bad_commands_are_rejected_without_a_step(ros):
     sim = ros.add(SimNode, parameter_overrides=lockstep())
+    listener = ros.add(Listener)
     talker = ros.add(Node, "talker")
     pub = talker.create_publisher(Float64MultiArray, contract.COMMANDS, contract.COMMAND_QOS)
     ros.spin_until(lambda: pub.get_subscription_count() > 0)
@@ -130,10 +138,14 @@ def test_bad_commands_are_rejected_without_a_step(ros):
     pub.publish(b"\x00\x00\x00\x00" + bytes(24))
     pub.publish(b"\x00\x01\x00\x00\x05")
     assert ros.spin_until(lambda: sim.rejected_commands == 7)
-    assert sim.physics_steps == before
+    assert sim.physics_steps == before and not listener.applied
+    observed = contract.stamp_ns(sim.stamp)
     pub.publish(Float64MultiArray(data=[500.0, 0.0, 0.0, -80.0]))
     assert ros.spin_until(lambda: sim.physics_steps == before + 1)
     assert sim.clipped_commands == 1
+    # The efforts it stepped with, stamped with the observation they answered.
+    assert ros.spin_until(lambda: observed in listener.applied)
+    assert listener.applied == {observed: [80.0, 0.0, 0.0, -80.0]}
 
 
 def test_reset_service_and_seed_change_apply_at_next_reset(ros):
@@ -243,6 +255,9 @@ def test_realtime_holds_commands_then_times_out(ros):
     assert ros.spin_until(lambda: published(sim).joint_states.effort[0] != 0.0)
     # past command_timeout the motors get zero effort
     assert ros.spin_until(lambda: abs(published(sim).joint_states.effort[0]) < 1e-9)
+    # ... as the applied efforts say: the command held, then none
+    assert [80.0, 0.0, 0.0, 0.0] in listener.applied.values()
+    assert ros.spin_until(lambda: listener.applied[max(listener.applied)] == [0.0] * 4)
 
 
 def test_realtime_holds_still_until_the_first_command(ros):

@@ -171,6 +171,26 @@ class TfEncoder:
         return self.struct.pack(*values)
 
 
+class AppliedEncoder:
+    """Packs an `effort_controller/applied` sensor_msgs/JointState: the joint names and their
+    efforts, no positions or velocities."""
+
+    def __init__(self) -> None:
+        layout = _Layout()
+        self.head = (*layout.header(""), len(contract.JOINT_NAMES))
+        layout.add("I")
+        for name in contract.JOINT_NAMES:
+            self.head += layout.string(name)
+        layout.add("I", 2)  # position and velocity: empty (nothing to align)
+        layout.sequence("d", contract.ACT_DIM)
+        self.struct = struct.Struct(layout.format)
+
+    def encode(self, efforts: Sequence[float], t: Time) -> bytes:
+        return self.struct.pack(
+            ENCAPSULATION, t.sec, t.nanosec, *self.head, 0, 0, len(efforts), *efforts
+        )
+
+
 def clock(t: Time) -> bytes:
     """A rosgraph_msgs/Clock."""
     return _CLOCK.pack(ENCAPSULATION, t.sec, t.nanosec)

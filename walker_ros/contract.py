@@ -35,6 +35,10 @@ REWARD = "reward"
 EPISODE = "episode"
 CLOCK = "/clock"
 COMMANDS = "effort_controller/commands"
+# sensor_msgs/JointState, one a physics step: the efforts the motors were given for the step
+# from the stamped observation (after clipping, command timeouts and perturb.*). Unlike a
+# command, it carries the stamp: a bag's export pairs actions with it exactly.
+APPLIED = "effort_controller/applied"
 RESET = "reset"
 TRAINER_PROGRESS = "trainer/progress"  # one DiagnosticArray per training episode
 MARKERS = "markers"  # visualization_msgs/MarkerArray, sim parameter markers_every
@@ -134,6 +138,7 @@ TOPIC_TYPES = {
     EPISODE: DiagnosticArray,
     CLOCK: Clock,
     COMMANDS: Float64MultiArray,
+    APPLIED: JointState,
     MARKERS: MarkerArray,
     CAMERA: Image,
     TRAINER_PROGRESS: DiagnosticArray,

@@ -131,6 +131,7 @@ class _Window:
     slots: dict[str, Any] = field(default_factory=dict)
     obs: np.ndarray | None = None  # once its six messages are in
     latest: np.ndarray | None = None  # the last command before it was complete (realtime)
+    applied: np.ndarray | None = None  # the efforts the sim stepped with from it
     rewards: list[float] = field(default_factory=list)
     answers: list[np.ndarray] = field(default_factory=list)
 
@@ -175,23 +176,25 @@ def _chain_to_empty(windows, buckets, takes, i: int, direction: int) -> list[int
 def transitions(
     path: str | Path, namespace: str | None = None, mode: str = "lockstep"
 ) -> Transitions:
-    """Rebuild the env's transitions from the sensor, command, reward and episode topics.
+    """Rebuild the env's transitions from the sensor, applied-effort, reward and episode topics.
 
     Sensors pair by header stamp (the first complete set wins: lockstep resends repeat a
-    stamp). A step's reward and its answer (lockstep) belong to the bag's window of that step's
-    observation: from its first sensor message to the next observation's. The recorder hears
-    topics in its own order, so one that landed windows late (or early) goes back to the
-    nearest window left without one (the sim publishes one of each a step, in order per topic). The
-    `episode` message at a stamp ends the episode there: fell/finished -> terminated,
-    time_limit -> truncated, reset -> neither; the observation after it, and a sim's first
-    (step 1), is a reset observation, which has no reward and ends no transition (so does any
-    observation without a reward).
+    stamp), and so does the action: `effort_controller/applied` carries the efforts the sim
+    stepped with from each observation. A step's reward belongs to the bag's window of that
+    step's observation: from its first sensor message to the next observation's. The recorder
+    hears topics in its own order, so one that landed windows late (or early) goes back to the
+    nearest window left without one (the sim publishes one a step, in order). The `episode`
+    message at a stamp ends the episode there: fell/finished -> terminated, time_limit ->
+    truncated, reset -> neither; the observation after it, and a sim's first (step 1), is a
+    reset observation, which has no reward and ends no transition (so does any observation
+    without a reward).
 
-    Actions, `mode` lockstep: every observation is answered by one command, and that command
-    drives the step from it (the answer to an episode's last observation starts the next
-    episode instead). `mode` realtime: the sim holds the last command, so the action is the
-    latest command before the observation (its command timeout, zero effort after silence, is
-    not in the bag).
+    A bag without applied efforts (recorded before the sim sent them, or without the topic)
+    pairs the unstamped commands by the same windows. `mode` lockstep: every observation is
+    answered by one command, and that command drives the step from it (the answer to an
+    episode's last observation starts the next episode instead). `mode` realtime: the sim
+    holds the last command, so the action is the latest command before the observation (its
+    command timeout, zero effort after silence, is not in such a bag).
     """
     from walker_ros import contract
 
@@ -201,8 +204,9 @@ def transitions(
     sensors = {topic: f for f, _, topic in contract.SENSOR_TOPICS}
     windows: list[_Window] = []
     ends: dict[int, str] = {}
+    early: dict[int, np.ndarray] = {}  # applied efforts heard before their observation
     latest = None
-    topics = [*sensors, contract.COMMANDS, contract.REWARD, contract.EPISODE]
+    topics = [*sensors, contract.COMMANDS, contract.APPLIED, contract.REWARD, contract.EPISODE]
     with Reader(path, namespace) as reader:
         for topic, _, msg in reader.messages(topics):
             if topic in sensors:
@@ -211,7 +215,7 @@ def transitions(
                 # sim started again, or another one's message, costs only the steps it cuts.
                 window = next((w for w in windows[-RECENT:] if w.stamp == t), None)
                 if window is None:
-                    window = _Window(t)
+                    window = _Window(t, applied=early.pop(t, None))
                     windows.append(window)
                 if window.obs is None:
                     window.slots.setdefault(sensors[topic], msg)
@@ -233,6 +237,17 @@ def transitions(
                     continue  # the sim rejected it too
                 if windows:
                     windows[-1].answers.append(latest)
+            elif topic == contract.APPLIED:
+                t = contract.stamp_ns(msg.header.stamp)
+                try:
+                    applied = contract.effort_to_action(msg.effort)[0]
+                except contract.CommandError:
+                    continue  # not the sim's
+                window = next((w for w in windows[-RECENT:] if w.stamp == t), None)
+                if window is None:
+                    early[t] = applied
+                else:
+                    window.applied = applied
             elif topic == contract.REWARD:
                 if windows:
                     windows[-1].rewards.append(float(msg.data))
@@ -241,12 +256,16 @@ def transitions(
 
     resets = {STEP_NS} | {end + STEP_NS for end in ends}  # a sim's clock starts at step 1
     _settle(windows, "rewards", lambda w: w.stamp not in resets)
-    _settle(windows, "answers", lambda w: True)
+    stamped = any(w.applied is not None for w in windows)
+    if not stamped:
+        _settle(windows, "answers", lambda w: True)
     rows, skipped = [], 0
     for before, after in pairwise(windows):
         if not after.rewards:
             continue  # a reset: no transition leads to it
-        if mode == "lockstep":
+        if stamped:
+            action = before.applied
+        elif mode == "lockstep":
             # Two answers nobody else lacks: a first command held until every reader had the
             # first observation, then replaced (the sim applies the last one).
             action = before.answers[-1] if before.answers else None

@@ -15,7 +15,8 @@ def add_mode_argument(parser: argparse.ArgumentParser) -> None:
         "--mode",
         choices=bags.MODES,
         default="lockstep",
-        help="how the sim ran: lockstep (one step per command) or realtime (held commands)",
+        help="for a bag without effort_controller/applied, how the sim ran: lockstep (one step "
+        "per command) or realtime (held commands)",
     )
 
 

@@ -125,6 +125,7 @@ class SimNode(Node):
         self.scan_pub = self.create_publisher(LaserScan, contract.SCAN, qos)
         self.contact_pubs = [self.create_publisher(Range, n, qos) for n in contract.CONTACTS]
         self.reward_pub = self.create_publisher(Float64, contract.REWARD, qos)
+        self.applied_pub = self.create_publisher(JointState, contract.APPLIED, qos)
         self.episode_pub = self.create_publisher(DiagnosticArray, contract.EPISODE, qos)
         self.clock_pub = self.create_publisher(Clock, contract.CLOCK, qos)
         self.tf_pub = self.create_publisher(TFMessage, contract.TF, qos)
@@ -151,13 +152,15 @@ class SimNode(Node):
         self.clipped_commands = 0
         self.physics_steps = 0  # global: the clock, never reset
         self.encoder = cdr.StepEncoder()
+        self.applied_encoder = cdr.AppliedEncoder()
         self.sim: PerturbedWalker | None = None
         self.seed: int | None = None
         self.episode_index = -1
         self.reseed_requested = False
         self.add_post_set_parameters_callback(self.on_parameters_set)
         step_pubs = [self.joint_pub, self.imu_pub, self.twist_pub, self.scan_pub]
-        step_pubs += [*self.contact_pubs, self.reward_pub, self.episode_pub, self.tf_pub]
+        step_pubs += [*self.contact_pubs, self.reward_pub, self.applied_pub, self.episode_pub]
+        step_pubs.append(self.tf_pub)
         self.audience = Audience(
             self, audience or [], step_pubs + [self.clock_pub] * self.publish_clock
         )
@@ -267,6 +270,10 @@ class SimNode(Node):
         self.end_step(self.sim.physics_step(), 1)
 
     def end_step(self, step: Step, physics_steps: int) -> None:
+        # Stamped with the observation the step went from (lockstep with control_period > 1:
+        # the last physics step's efforts).
+        efforts = contract.action_to_effort(self.sim.applied)
+        self.applied_pub.publish(self.applied_encoder.encode(efforts, self.stamp))
         self.episode_return += step.reward
         self.advance_clock(physics_steps)
         if step.done:

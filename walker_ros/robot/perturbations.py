@@ -321,6 +321,7 @@ class PerturbedWalker:
         self.in_flight: deque[tuple[int, np.ndarray]] = deque()  # late: (arrival step, command)
         self.last_arrival = 0
         self.latched = self.held
+        self.applied = self.held  # what the last physics step gave the motors
         self.since_latch = 0
         self.push_probability = DT / v["push_interval"] if v["push_impulse"] > 0 else 0.0
         self.pushes = 0
@@ -381,6 +382,7 @@ class PerturbedWalker:
             hull.ApplyLinearImpulse((direction * v["push_impulse"], 0.0), hull.worldCenter, True)
             self.pushes += 1
         self.episode_steps += 1
+        self.applied = applied
         return self._sensed(self.sim.step(applied))
 
     def step(self, action: np.ndarray) -> Step:
