@@ -137,6 +137,27 @@ def test_a_start_up_stop_inside_a_torch_import_exits_at_once_and_cleanly():
     assert "went on" not in output and "terminate called" not in output, output
 
 
+# A clean-up known to be slow (a trainer's checkpoint) says so: no stack dump in its time.
+SLOW_BY_DESIGN = """
+    import os, signal, time
+    from walker_ros.nodes import stopping
+
+    stopping.install()
+    stopping.requested()  # polled: a signal only sets the flag
+    os.kill(os.getpid(), signal.SIGINT)
+    stopping.takes_longer(stopping.STOP_DEADLINE + 3.0)
+    time.sleep(stopping.STOP_DEADLINE + 1.0)
+    print("saved", stopping.requested(), flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_a_clean_up_known_to_be_slow_dumps_no_stacks_in_its_time():
+    code, output = finished_script(SLOW_BY_DESIGN, timeout=60)
+    assert code == 0 and "saved True" in output, output
+    assert "Timeout" not in output and "Thread" not in output, output
+
+
 # A clean-up that hangs: the stop dumps the stacks after STOP_DEADLINE; a second signal at once
 # continues it, one after ESCALATION_GRACE ends it.
 SLOW_CLEAN_UP = """

@@ -93,6 +93,7 @@ def test_two_signals_to_the_trainer_leave_a_fresh_checkpoint_every_time(tmp_path
         learning = partial(trainer.wait_for, "episode 0:", timeout=120)
         output = stopped_twice(trainer, learning, rng, f"run {run}")
         assert checkpoint_step(out) > 0, f"run {run}\n{output}"
+        assert "stopping: writing what the run learned" in output, f"run {run}\n{output}"
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ ESCALATION_GRACE of the first continues the stop under way, since a launch witho
 script or `docker stop` signals the process group and each child too, so every node gets two
 at once; one later ends the process at once, by that signal. SIGUSR1 dumps every thread's
 stack (faulthandler), and so does a stop still running STOP_DEADLINE after the signal, so a
-slow stop shows where it is.
+slow stop shows where it is (later for a clean-up known to be slow: `takes_longer`).
 """
 
 from __future__ import annotations
@@ -89,6 +89,13 @@ def requested() -> bool:
 def interrupted() -> bool:
     """Whether a signal cut the start-up short (an error since then may be its doing)."""
     return _State.interrupted
+
+
+def takes_longer(seconds: float) -> None:
+    """A stop under way whose clean-up is known to be slow (a trainer's checkpoint of a big
+    replay buffer): its stacks are dumped `seconds` from now instead of at STOP_DEADLINE."""
+    if _State.signum is not None:
+        faulthandler.dump_traceback_later(seconds, exit=False)  # replaces the pending dump
 
 
 @contextmanager

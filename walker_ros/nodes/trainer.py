@@ -31,6 +31,9 @@ from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 ALGORITHMS = ("td3", "lstm", "qlearning", "mc", "ga", "dqn")
 TD3_LEARNERS = ("td3", "lstm")  # lstm: TD3 with memory (TD3Config.memory)
 SOURCES = ("local", "ros")
+# s a stopped trainer may take to write its checkpoint before the stop dumps its stacks: a
+# replay buffer of 1M transitions is 0.2 GB.
+CHECKPOINT_WRITE_S = 60.0
 
 
 class TrainerNode(Node):
@@ -610,9 +613,31 @@ class TrainerNode(Node):
             raise StartupError(str(err)) from None
 
 
+def announcing(node: TrainerNode, stopped: Callable[[], bool]) -> Callable[[], bool]:
+    """`stopped`, which says once on the console that the run is being saved: a checkpoint of
+    a full replay buffer takes seconds, which the stop's stack dump waits for."""
+    said = False
+
+    def check() -> bool:
+        nonlocal said
+        if not stopped():
+            return False
+        if not said:
+            said = True
+            stopping.takes_longer(CHECKPOINT_WRITE_S)
+            node.get_logger().info(
+                f"stopping: writing what the run learned to {node.output}; "
+                "the same command resumes it"
+            )
+        return True
+
+    return check
+
+
 def train_until_done(node: TrainerNode, stopped: Callable[[], bool]) -> int:
     """The trainer's job: exit code 1 when a sim was lost mid-run (after its checkpoint),
     unless a stop was asked too (a launch's Ctrl-C signals every node: its sims may go first)."""
+    stopped = announcing(node, stopped)
     try:
         node.train(stopped)
     except Stopped:  # while the sims were being set up: nothing learned, nothing to save
