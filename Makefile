@@ -33,7 +33,7 @@ demo: $(STAMP)
 # Both on every core (pytest-xdist); each test leases a ROS domain no other process holds
 # (walker_ros.testing).
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -n auto
+	$(BIN)/python -m pytest -n auto --durations=15
 
 check: $(STAMP) lint
 	$(BIN)/python -m pytest -q -n auto -m "not slow"

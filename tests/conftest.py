@@ -1,12 +1,29 @@
 """The project's own test settings. The fixtures (`ros`, `walker_sim`) come from the package's
 pytest plugin, walker_ros.testing, as for any user of walker_ros."""
 
+import faulthandler
 import os
+import signal
+import sys
 
 import pytest
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+
+# Signals whose default ends a process silently: faulthandler covers crashes, not these.
+SILENT_ENDS = ("SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGXCPU")
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_configure(config):
+    """A test process ended by a signal left at its default prints every thread's stack first,
+    as pytest does for a crash (where pytest's faulthandler writes): pytest-xdist only says
+    `node down` for a worker that died so."""
+    stderr = os.dup(sys.stderr.fileno())
+    for name in SILENT_ENDS:
+        faulthandler.register(getattr(signal, name), file=stderr, all_threads=True, chain=True)
 
 
 def pytest_collection_modifyitems(items):
