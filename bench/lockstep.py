@@ -1,7 +1,7 @@
 """Lockstep steps/s: sim + random policy in one process and in two, beside raw Gymnasium.
 
 Prints each figure and its ratio to the raw env measured in this same run, and the ceiling
-of one process: the contract's messages alone (the sim's 9 publishes and the policy's 6
+of one process: the contract's messages alone (the sim's 10 publishes and the policy's 6
 takes and its command, as raw bytes, in one process) with no physics and no Python work.
 Not a test. Usage: python bench/lockstep.py [--seconds 10]
 """
@@ -22,7 +22,9 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from tf2_msgs.msg import TFMessage
 
 from walker_ros import cdr, contract
 from walker_ros.nodes.policy import PolicyNode, policy_act
@@ -54,17 +56,19 @@ def messages_only(seconds: float) -> float:
     encoder, state = cdr.StepEncoder(), WalkerSim().reset(seed=0).state
     frames = encoder.encode(state, contract.stamp(1))
     payloads = [
+        cdr.AppliedEncoder().encode([0.0] * contract.ACT_DIM, contract.stamp(1)),
         cdr.clock(contract.stamp(1)),
         frames.joint_states,
         frames.imu,
         frames.twist,
         frames.scan,
         *frames.contacts,
+        cdr.TfEncoder().encode(state, contract.stamp(1)),
         cdr.float64(0.0),
     ]
     qos = contract.STEP_QOS
     sensor_types = [msg_type for _, msg_type, _ in contract.SENSOR_TOPICS]
-    types = [Clock, *sensor_types, Float64]
+    types = [JointState, Clock, *sensor_types, TFMessage, Float64]
     pubs = [sim.create_publisher(t, f"bench/t{i}", qos) for i, t in enumerate(types)]
     command = policy.create_publisher(Float64MultiArray, "bench/cmd", contract.COMMAND_QOS)
     command_bytes = cdr.float64_array([0.0] * 4)
@@ -82,13 +86,13 @@ def messages_only(seconds: float) -> float:
             command.publish(command_bytes)
 
     sim.create_subscription(Float64MultiArray, "bench/cmd", on_command, qos, raw=True)
-    for i, msg_type in enumerate(sensor_types, start=1):
+    for i, msg_type in enumerate(sensor_types, start=2):
         policy.create_subscription(msg_type, f"bench/t{i}", on_sensor, qos, raw=True)
     executor = EventsExecutor(context=context)
     for node in (sim, policy):
         executor.add_node(node)
     try:
-        while command.get_subscription_count() == 0 or pubs[1].get_subscription_count() == 0:
+        while command.get_subscription_count() == 0 or pubs[2].get_subscription_count() == 0:
             executor.spin_once(timeout_sec=0.1)
         on_command(b"")
         start_loops, start = loops[0], time.perf_counter()

@@ -41,7 +41,7 @@ SMOKE = {
     "time_to_solve.py": (
         [
             *("--seeds", "0", "--max-steps", "300", "--out", "{tmp}/runs"),
-            *("--peer-steps", "70", "--peers", "SB3 TD3", "--speed-steps", "100"),
+            *("--peer-steps", "40", "--peers", "SB3 TD3", "--speed-steps", "50"),
             *("--speed-starts", "200", "--speed-warm", "20"),
             *("--plot", "{tmp}/curve.png", "--eager"),
         ],

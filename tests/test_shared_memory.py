@@ -23,14 +23,18 @@ def test_a_sigkilled_node_leaves_no_shared_memory_but_its_peers_keep_theirs(ros,
     process = Process(["sim", "--ros-args", "--log-level", "info"], ros.domain_id, tmp_path)
     assert process.wait_for("sim ready", 60), process.output()
     fds = Path(f"/proc/{process.proc.pid}/fd")
-    own = {Path(os.readlink(fd)).name.removesuffix("_el") for fd in fds.iterdir()}
-    mapped = fast_dds_files(process.proc.pid)
-    assert ros.spin_until(lambda: len(mapped | fast_dds_files(process.proc.pid)) > len(mapped))
-    mapped = fast_dds_files(process.proc.pid)  # by now the peer's segment too
-    owned = {f for f in mapped if f.name in own}
-    others = mapped - owned
-    assert owned and others, mapped
-    ports = [Path("/dev/shm", name) for name in own if name.startswith("fastrtps_port")]
+
+    def own() -> set[str]:  # the files it holds open: its own segments' locks, its ports
+        return {Path(os.readlink(fd)).name.removesuffix("_el") for fd in fds.iterdir()}
+
+    def mapped() -> tuple[set[Path], set[Path]]:  # (its own segments, the peer's it reads)
+        files, names = fast_dds_files(process.proc.pid), own()
+        owned = {f for f in files if f.name in names}
+        return owned, files - owned
+
+    assert ros.spin_until(lambda: all(mapped()), timeout=60), mapped()  # once discovered
+    (owned, others), names = mapped(), own()
+    ports = [Path("/dev/shm", name) for name in names if name.startswith("fastrtps_port")]
     process.kill()
     assert not [f for f in owned if f.exists()]
     assert all(f.exists() for f in [*others, *ports]) and ports
