@@ -156,6 +156,36 @@ def test_export_equals_gymnasium_with_the_recorded_actions(recording, tmp_path):
         assert_same_transitions(bags.transitions(unstamped, mode=mode), result)
 
 
+@pytest.mark.slow
+def test_a_realtime_recording_exports_as_the_motors_ran_silences_included(ros, tmp_path):
+    """Realtime: the motors hold each command, and get zero effort once none came for
+    command_timeout. The stamped applied efforts say so, and the export replays exactly."""
+    out = tmp_path / "bag"
+    recorder = ros.add(RecorderNode, parameter_overrides=[Parameter("output", value=str(out))])
+    driver = ros.add(StoppableDriver, "random_policy", policy_act("random"))
+    sim = ros.add(
+        SimNode,
+        parameter_overrides=[
+            Parameter("real_time_factor", value=5.0),
+            Parameter("command_timeout", value=0.05),
+            Parameter("seed", value=SEED),
+            Parameter("wait_for_subscribers", value=["recorder"]),
+        ],
+    )
+    assert ros.spin_until(lambda: sim.physics_steps > 100, timeout=60)
+    driver.stopped = True  # silent: the motors hold the last command, then zero effort
+    silent_from = sim.physics_steps
+    assert ros.spin_until(lambda: sim.physics_steps > silent_from + 50)
+    driver.stopped = False
+    assert ros.spin_until(lambda: sim.episode_index >= 2, timeout=60)
+    recorder.close()
+    result = bags.transitions(out)
+    assert result.skipped == 0 and len(result) > 100
+    assert (result.action == 0).all(axis=1).sum() > 20  # the motors off, as the sim ran them
+    rows = bags.episodes(out).rows
+    assert replay(result, SEED) == [bags.OUTCOME_TERMINATES[r.outcome] for r in rows]
+
+
 def test_info_prints_what_ros2_bag_info_prints(recording):
     out, physics_steps, _ = recording
     text = bags.format_info(bags.info(out))
