@@ -102,8 +102,10 @@ def test_a_repeated_observation_is_answered_again_only_where_the_answer_may_be_l
     assert ros.spin_until(lambda: node.commands.get_subscription_count() == 1)
     node.on_observation(2, frames)
     node.on_observation(2, frames)  # a resend that crossed the answer: it is on its way
+    node.on_observation(2, frames)  # the next: reliable delivery may be repairing it still
     assert node.steps == 3
-    node.on_observation(2, frames)  # the next resend: the answer was lost after all
+    node.answered_at -= node.REANSWER_AFTER  # so long unanswered: lost after all
+    node.on_observation(2, frames)
     assert node.steps == 4
     node.on_observation(3, frames)
     assert node.steps == 5

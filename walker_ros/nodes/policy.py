@@ -87,6 +87,11 @@ class PolicyNode(Node):
     `act` call takes longer than their product.
     """
 
+    # s: a lockstep resend of the observation last answered is answered again only this long
+    # after an answer the sim had matched. Reliable delivery repairs a lost one well within it
+    # (Fast DDS heartbeats every 3 s), and a second answer meanwhile would step twice.
+    REANSWER_AFTER: ClassVar[float] = 10.0
+
     def __init__(self, name: str, make_act: Callable[[Node], Act], **kwargs):
         super().__init__(name, **kwargs)
         period_doc = "seconds between commands on the robot (the latency budget's base)"
@@ -124,7 +129,7 @@ class PolicyNode(Node):
         self.steps = 0
         self.inference_s = 0.0
         self.slowest_s = 0.0
-        self.last_stamp, self.answer_matched, self.repeat_skipped = -1, False, False
+        self.last_stamp, self.answer_matched, self.answered_at = -1, False, -np.inf
         self.create_timer(10.0, self.log_inference_time, clock=STEADY_CLOCK)
         self.get_logger().info(f"{name} ready")
 
@@ -145,13 +150,16 @@ class PolicyNode(Node):
         if self.waiting:
             self.held = (t, frames)
             return
-        if t == self.last_stamp and self.answer_matched and not self.repeat_skipped:
-            # A lockstep resend that crossed our answer, which reliable delivery brings: a
-            # second answer would step twice. Only once: a repeat after that (the next resend)
-            # means the answer was lost after all, or a restarted sim began at this stamp.
-            self.repeat_skipped = True
+        if (
+            t == self.last_stamp
+            and self.answer_matched
+            and time.monotonic() - self.answered_at < self.REANSWER_AFTER
+        ):
+            # A resend that crossed our answer, or one sent while reliable delivery repairs
+            # it. Later, a repeat means the answer was lost after all (a restarted sim that
+            # began at this stamp).
             return
-        self.last_stamp, self.repeat_skipped = t, False
+        self.last_stamp = t
         # Reliable QoS delivers to every reader matched when it is sent (the sim's, once
         # discovery has finished; before that, the answer may be lost and is sent again).
         self.answer_matched = self.commands.get_subscription_count() > 0
@@ -170,6 +178,7 @@ class PolicyNode(Node):
             self.on_slow_step(elapsed)
         self.last_action = np.clip(action, -1.0, 1.0).astype(np.float32)
         self.commands.publish(cdr.float64_array(contract.action_to_effort(action)))
+        self.answered_at = time.monotonic()
 
     def on_slow_step(self, elapsed: float) -> None:
         """Warn the first time a step's inference exceeds the latency budget."""
