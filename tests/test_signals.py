@@ -137,23 +137,29 @@ def test_a_start_up_stop_inside_a_torch_import_exits_at_once_and_cleanly():
     assert "went on" not in output and "terminate called" not in output, output
 
 
-# A clean-up known to be slow (a trainer's checkpoint) says so: no stack dump in its time.
+# A process whose stops are slow by design (a trainer's last updates and checkpoint) says so,
+# before the stop or during it: no stack dump in that time.
 SLOW_BY_DESIGN = """
     import os, signal, time
     from walker_ros.nodes import stopping
 
     stopping.install()
     stopping.requested()  # polled: a signal only sets the flag
+    before = BEFORE
+    if before:
+        stopping.set_stop_deadline(stopping.STOP_DEADLINE + 3.0)
     os.kill(os.getpid(), signal.SIGINT)
-    stopping.takes_longer(stopping.STOP_DEADLINE + 3.0)
+    if not before:
+        stopping.set_stop_deadline(stopping.STOP_DEADLINE + 3.0)
     time.sleep(stopping.STOP_DEADLINE + 1.0)
     print("saved", stopping.requested(), flush=True)
 """
 
 
 @pytest.mark.slow
-def test_a_clean_up_known_to_be_slow_dumps_no_stacks_in_its_time():
-    code, output = finished_script(SLOW_BY_DESIGN, timeout=60)
+@pytest.mark.parametrize("before", [True, False])
+def test_a_process_whose_stops_are_slow_dumps_no_stacks_in_their_time(before):
+    code, output = finished_script(SLOW_BY_DESIGN.replace("BEFORE", str(before)), timeout=60)
     assert code == 0 and "saved True" in output, output
     assert "Timeout" not in output and "Thread" not in output, output
 

@@ -13,7 +13,7 @@ ESCALATION_GRACE of the first continues the stop under way, since a launch witho
 script or `docker stop` signals the process group and each child too, so every node gets two
 at once; one later ends the process at once, by that signal. SIGUSR1 dumps every thread's
 stack (faulthandler), and so does a stop still running STOP_DEADLINE after the signal, so a
-slow stop shows where it is (later for a clean-up known to be slow: `takes_longer`).
+slow stop shows where it is (later in a process whose stops are slow: `set_stop_deadline`).
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ class _State:
     deferring = 0  # nested deferred() blocks running
     deferred_interrupt = False
     exiting = 0  # nested exits_at_once() blocks running
+    deadline = STOP_DEADLINE  # s from a stop's signal to its stack dump
 
 
 def install() -> None:
@@ -91,9 +92,11 @@ def interrupted() -> bool:
     return _State.interrupted
 
 
-def takes_longer(seconds: float) -> None:
-    """A stop under way whose clean-up is known to be slow (a trainer's checkpoint of a big
-    replay buffer): its stacks are dumped `seconds` from now instead of at STOP_DEADLINE."""
+def set_stop_deadline(seconds: float) -> None:
+    """This process's stops may take `seconds` (a trainer finishes its updates and writes the
+    checkpoint of a big replay buffer): a stop dumps its stacks that long after its signal,
+    not STOP_DEADLINE; a stop already under way, that long from now."""
+    _State.deadline = seconds
     if _State.signum is not None:
         faulthandler.dump_traceback_later(seconds, exit=False)  # replaces the pending dump
 
@@ -147,7 +150,7 @@ def _on_signal(signum: int, frame) -> None:
         os.kill(os.getpid(), signum)
     _State.signum = signum
     _State.first_signal_at = time.monotonic()
-    faulthandler.dump_traceback_later(STOP_DEADLINE, exit=False)
+    faulthandler.dump_traceback_later(_State.deadline, exit=False)
     if not _State.polled:
         _State.interrupted = True
         signal.setitimer(signal.ITIMER_REAL, RETRY_PERIOD, RETRY_PERIOD)

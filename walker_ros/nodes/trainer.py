@@ -31,9 +31,10 @@ from walker_ros.robot.walker_env import FALL_REWARD, EnvUnavailable, Stopped
 ALGORITHMS = ("td3", "lstm", "qlearning", "mc", "ga", "dqn")
 TD3_LEARNERS = ("td3", "lstm")  # lstm: TD3 with memory (TD3Config.memory)
 SOURCES = ("local", "ros")
-# s a stopped trainer may take to write its checkpoint before the stop dumps its stacks: a
-# replay buffer of 1M transitions is 0.2 GB.
-CHECKPOINT_WRITE_S = 60.0
+# s a stopped trainer may take before the stop dumps its stacks: it finishes the updates of the
+# steps collected (seconds on a busy machine), then writes its checkpoint (a replay buffer of 1M
+# transitions is 0.2 GB).
+STOP_S = 60.0
 
 
 class TrainerNode(Node):
@@ -614,8 +615,7 @@ class TrainerNode(Node):
 
 
 def announcing(node: TrainerNode, stopped: Callable[[], bool]) -> Callable[[], bool]:
-    """`stopped`, which says once on the console that the run is being saved: a checkpoint of
-    a full replay buffer takes seconds, which the stop's stack dump waits for."""
+    """`stopped`, which says once on the console that the run is being saved."""
     said = False
 
     def check() -> bool:
@@ -624,7 +624,6 @@ def announcing(node: TrainerNode, stopped: Callable[[], bool]) -> Callable[[], b
             return False
         if not said:
             said = True
-            stopping.takes_longer(CHECKPOINT_WRITE_S)
             node.get_logger().info(
                 f"stopping: writing what the run learned to {node.output}; "
                 "the same command resumes it"
@@ -637,6 +636,7 @@ def announcing(node: TrainerNode, stopped: Callable[[], bool]) -> Callable[[], b
 def train_until_done(node: TrainerNode, stopped: Callable[[], bool]) -> int:
     """The trainer's job: exit code 1 when a sim was lost mid-run (after its checkpoint),
     unless a stop was asked too (a launch's Ctrl-C signals every node: its sims may go first)."""
+    stopping.set_stop_deadline(STOP_S)
     stopped = announcing(node, stopped)
     try:
         node.train(stopped)
