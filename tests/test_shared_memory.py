@@ -21,7 +21,6 @@ def test_a_sigkilled_node_leaves_no_shared_memory_but_its_peers_keep_theirs(ros,
     ports (Fast DDS reclaims them)."""
     ros.add(Node, "peer")
     process = Process(["sim", "--ros-args", "--log-level", "info"], ros.domain_id, tmp_path)
-    assert process.wait_for("sim ready", 60), process.output()
     fds = Path(f"/proc/{process.proc.pid}/fd")
 
     def own() -> set[str]:  # the files it holds open: its own segments' locks, its ports
@@ -32,10 +31,13 @@ def test_a_sigkilled_node_leaves_no_shared_memory_but_its_peers_keep_theirs(ros,
         owned = {f for f in files if f.name in names}
         return owned, files - owned
 
-    assert ros.spin_until(lambda: all(mapped()), timeout=60), mapped()  # once discovered
-    (owned, others), names = mapped(), own()
+    try:
+        assert process.wait_for("sim ready", 60), process.output()
+        assert ros.spin_until(lambda: all(mapped()), timeout=60), mapped()  # once discovered
+        (owned, others), names = mapped(), own()
+    finally:
+        process.kill()
     ports = [Path("/dev/shm", name) for name in names if name.startswith("fastrtps_port")]
-    process.kill()
     assert not [f for f in owned if f.exists()]
     assert all(f.exists() for f in [*others, *ports]) and ports
 
