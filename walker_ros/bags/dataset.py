@@ -136,6 +136,11 @@ class _Window:
     answers: list[np.ndarray] = field(default_factory=list)
 
 
+def _recent(windows: list[_Window], stamp: int) -> _Window | None:
+    """The window of `stamp` among the last RECENT, if any."""
+    return next((w for w in windows[-RECENT:] if w.stamp == stamp), None)
+
+
 def _settle(windows: list[_Window], items: str, takes) -> None:
     """Give each window that `takes` them one of `items`, as the sim published them: one a
     step, in order per topic. The recorder hears the topics in its own order, so a topic that
@@ -213,7 +218,7 @@ def transitions(
                 t = contract.stamp_ns(msg.header.stamp)
                 # A stamp not among the last few starts a window, even one before the last: a
                 # sim started again, or another one's message, costs only the steps it cuts.
-                window = next((w for w in windows[-RECENT:] if w.stamp == t), None)
+                window = _recent(windows, t)
                 if window is None:
                     window = _Window(t, applied=early.pop(t, None))
                     windows.append(window)
@@ -243,7 +248,7 @@ def transitions(
                     applied = contract.effort_to_action(msg.effort)[0]
                 except contract.CommandError:
                     continue  # not the sim's
-                window = next((w for w in windows[-RECENT:] if w.stamp == t), None)
+                window = _recent(windows, t)
                 if window is None:
                     early[t] = applied
                 else:

@@ -159,8 +159,8 @@ class SimNode(Node):
         self.reseed_requested = False
         self.add_post_set_parameters_callback(self.on_parameters_set)
         step_pubs = [self.joint_pub, self.imu_pub, self.twist_pub, self.scan_pub]
-        step_pubs += [*self.contact_pubs, self.reward_pub, self.applied_pub, self.episode_pub]
-        step_pubs.append(self.tf_pub)
+        step_pubs += [*self.contact_pubs, self.reward_pub, self.applied_pub]
+        step_pubs += [self.episode_pub, self.tf_pub]
         self.audience = Audience(
             self, audience or [], step_pubs + [self.clock_pub] * self.publish_clock
         )
